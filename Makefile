@@ -1,0 +1,51 @@
+# fogvo: one-command set-up, build, test, bench and demo.
+# libtorch is the torch==$(TORCH_VERSION) wheel from the Python package registry, installed into .venv and
+# linked as ./libtorch (found by .cargo/config.toml at build time and through a RUNPATH at run time).
+
+PYTHON ?= python3
+CARGO ?= cargo
+VENV := .venv
+VPY := $(VENV)/bin/python
+TORCH_VERSION := 2.11.0
+TORCHVISION_VERSION := 0.26.0
+STAMP := $(VENV)/.fogvo-torch-$(TORCH_VERSION)
+
+.PHONY: all setup build test lint fmt bench demo clean
+
+all: build
+
+setup: $(STAMP) libtorch/lib
+
+# Creates the venv and installs the pinned torch (and torchvision, used by the parity tests) only if missing.
+$(STAMP):
+	@test -x $(VPY) || $(PYTHON) -m venv $(VENV)
+	@if $(VPY) -c "import torch, torchvision, numpy, safetensors, sys; sys.exit(0 if torch.__version__.split('+')[0] == '$(TORCH_VERSION)' and torchvision.__version__.split('+')[0] == '$(TORCHVISION_VERSION)' else 1)" 2>/dev/null; then \
+		echo "torch $(TORCH_VERSION) already in $(VENV)"; \
+	else \
+		echo "installing torch==$(TORCH_VERSION) torchvision==$(TORCHVISION_VERSION) into $(VENV) (a few GB, once)"; \
+		$(VPY) -m pip install --disable-pip-version-check --quiet torch==$(TORCH_VERSION) torchvision==$(TORCHVISION_VERSION) numpy safetensors; \
+	fi
+	@touch $@
+
+libtorch/lib: $(STAMP)
+	@ln -sfn "$$($(VPY) -c 'import os, torch; print(os.path.relpath(os.path.dirname(torch.__file__)))')" libtorch
+	@test -d libtorch/lib && echo "libtorch -> $$(readlink libtorch)"
+
+build: setup
+	$(CARGO) build --release --bins
+
+test: setup
+	$(CARGO) test --workspace --release
+
+lint: setup
+	$(CARGO) fmt --all --check
+	$(CARGO) clippy --workspace --all-targets --release -- -D warnings
+
+fmt:
+	$(CARGO) fmt --all
+
+bench: setup
+	$(CARGO) bench --workspace
+
+clean:
+	$(CARGO) clean

@@ -1,0 +1,1 @@
+//! Workspace-level integration tests for fogvo live in `integration/`; this library is empty.
