@@ -34,8 +34,12 @@ libtorch/lib: $(STAMP)
 build: setup
 	$(CARGO) build --release --bins
 
+# Doc-test binaries are linked by rustdoc in a temporary folder, where the $$ORIGIN RUNPATH of
+# .cargo/config.toml cannot reach ./libtorch: give them an absolute one (rustdoc flags do not rebuild anything).
+DOC_RPATH := -C link-arg=-Wl,-rpath,$(CURDIR)/libtorch/lib
+
 test: setup
-	$(CARGO) test --workspace --release
+	RUSTDOCFLAGS="$(DOC_RPATH)" $(CARGO) test --workspace --release
 
 lint: setup
 	$(CARGO) fmt --all --check

@@ -1,0 +1,287 @@
+//! Eq. 13 total loss: configured weights, the weighted sum, and every term's value for logging.
+
+use crate::LossError;
+use serde::{Deserialize, Serialize};
+use tch::Tensor;
+
+/// The terms of Eq. 13 (plus the multi-task depth module's Eq. 3-4), in the order they are summed
+/// and logged.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum LossTerm {
+    /// Eq. 5 pixel loss `L_p`.
+    Pixel,
+    /// Eq. 6 edge-aware smoothness `L_s`.
+    Smoothness,
+    /// Eq. 9 adversarial (generator) loss `L_gan`.
+    Gan,
+    /// Eq. 10 pose cycle-consistency `L_cyc`.
+    Cycle,
+    /// Eq. 11 gradient loss `L_gra`.
+    Gradient,
+    /// Eq. 12 perceptual loss `L_per`.
+    Perceptual,
+    /// Eq. 3 hazy-image reconstruction loss `L_rec` (multi-task depth).
+    Reconstruction,
+    /// Eq. 4 auxiliary transmission loss `L_aux` (multi-task depth).
+    Auxiliary,
+}
+
+impl LossTerm {
+    /// Every term, in summation and logging order.
+    pub const ALL: [LossTerm; 8] = [
+        LossTerm::Pixel,
+        LossTerm::Smoothness,
+        LossTerm::Gan,
+        LossTerm::Cycle,
+        LossTerm::Gradient,
+        LossTerm::Perceptual,
+        LossTerm::Reconstruction,
+        LossTerm::Auxiliary,
+    ];
+
+    /// The term's log name, the same as its [`LossWeights`] field: `pixel`, `smoothness`, `gan`,
+    /// `cycle`, `gradient`, `perceptual`, `reconstruction`, `auxiliary`.
+    pub fn name(self) -> &'static str {
+        match self {
+            LossTerm::Pixel => "pixel",
+            LossTerm::Smoothness => "smoothness",
+            LossTerm::Gan => "gan",
+            LossTerm::Cycle => "cycle",
+            LossTerm::Gradient => "gradient",
+            LossTerm::Perceptual => "perceptual",
+            LossTerm::Reconstruction => "reconstruction",
+            LossTerm::Auxiliary => "auxiliary",
+        }
+    }
+}
+
+/// Default `lambda_p`: the pixel loss is the reference term.
+pub const DEFAULT_PIXEL_WEIGHT: f64 = 1.0;
+/// Default `lambda_s` (monodepth2's 1e-3 on mean-normalised disparity; divided by 2^scale per level).
+pub const DEFAULT_SMOOTHNESS_WEIGHT: f64 = 1e-3;
+/// Default `lambda_gan`: small, so the LSGAN term regularises rather than dominates the pixel loss.
+pub const DEFAULT_GAN_WEIGHT: f64 = 0.01;
+/// Default `lambda_cyc`.
+pub const DEFAULT_CYCLE_WEIGHT: f64 = 0.1;
+/// Default `lambda_gra`: gradient differences are about half the size of intensity differences.
+pub const DEFAULT_GRADIENT_WEIGHT: f64 = 0.5;
+/// Default `lambda_per`: relu5_1 feature MSE is O(1), larger than the pixel loss.
+pub const DEFAULT_PERCEPTUAL_WEIGHT: f64 = 0.01;
+/// Default `lambda_rec` of Eq. 3 (for a per-pixel mean reconstruction error).
+pub const DEFAULT_RECONSTRUCTION_WEIGHT: f64 = 1.0;
+/// Default `lambda_aux` of Eq. 4 (for a per-pixel mean transmission error).
+pub const DEFAULT_AUXILIARY_WEIGHT: f64 = 0.1;
+
+/// The weights `lambda` of Eq. 13,
+///
+/// `L = l_p L_p + l_s L_s + l_gan L_gan + l_cyc L_cyc + l_gra L_gra + l_per L_per (+ l_rec L_rec + l_aux L_aux)`.
+///
+/// The paper gives no values; the defaults (the `DEFAULT_*_WEIGHT` constants) are this project's
+/// choice: pixel 1, smoothness 1e-3, gan 0.01, cycle 0.1, gradient 0.5, perceptual 0.01,
+/// reconstruction 1, auxiliary 0.1. In TOML every field is optional (missing ones take the default)
+/// and unknown fields are an error:
+///
+/// ```
+/// let w: fogvo_losses::LossWeights = serde_json::from_str(r#"{ "cycle": 0.5 }"#).unwrap();
+/// assert_eq!(w.cycle, 0.5);
+/// assert_eq!(w.pixel, fogvo_losses::DEFAULT_PIXEL_WEIGHT);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LossWeights {
+    /// `lambda_p` of the Eq. 5 pixel loss.
+    pub pixel: f64,
+    /// `lambda_s` of the Eq. 6 smoothness (at scale 0).
+    pub smoothness: f64,
+    /// `lambda_gan` of the Eq. 9 generator loss.
+    pub gan: f64,
+    /// `lambda_cyc` of the Eq. 10 pose cycle loss.
+    pub cycle: f64,
+    /// `lambda_gra` of the Eq. 11 gradient loss.
+    pub gradient: f64,
+    /// `lambda_per` of the Eq. 12 perceptual loss.
+    pub perceptual: f64,
+    /// `lambda_rec` of the Eq. 3 hazy-image reconstruction loss.
+    pub reconstruction: f64,
+    /// `lambda_aux` of the Eq. 4 auxiliary transmission loss.
+    pub auxiliary: f64,
+}
+
+impl Default for LossWeights {
+    fn default() -> Self {
+        Self {
+            pixel: DEFAULT_PIXEL_WEIGHT,
+            smoothness: DEFAULT_SMOOTHNESS_WEIGHT,
+            gan: DEFAULT_GAN_WEIGHT,
+            cycle: DEFAULT_CYCLE_WEIGHT,
+            gradient: DEFAULT_GRADIENT_WEIGHT,
+            perceptual: DEFAULT_PERCEPTUAL_WEIGHT,
+            reconstruction: DEFAULT_RECONSTRUCTION_WEIGHT,
+            auxiliary: DEFAULT_AUXILIARY_WEIGHT,
+        }
+    }
+}
+
+impl LossWeights {
+    /// The weight of `term`.
+    pub fn weight(&self, term: LossTerm) -> f64 {
+        match term {
+            LossTerm::Pixel => self.pixel,
+            LossTerm::Smoothness => self.smoothness,
+            LossTerm::Gan => self.gan,
+            LossTerm::Cycle => self.cycle,
+            LossTerm::Gradient => self.gradient,
+            LossTerm::Perceptual => self.perceptual,
+            LossTerm::Reconstruction => self.reconstruction,
+            LossTerm::Auxiliary => self.auxiliary,
+        }
+    }
+
+    /// Whether `term` contributes (its weight is non-zero): a trainer may skip computing the others.
+    pub fn is_enabled(&self, term: LossTerm) -> bool {
+        self.weight(term) != 0.0
+    }
+
+    /// Every weight must be finite and >= 0.
+    pub fn validate(&self) -> Result<(), LossError> {
+        for term in LossTerm::ALL {
+            let w = self.weight(term);
+            if !(w.is_finite() && w >= 0.0) {
+                return Err(LossError::Parameter {
+                    function: "LossWeights::validate",
+                    name: term.name(),
+                    value: w,
+                    reason: "a loss weight must be finite and >= 0",
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The computed loss terms to combine, each a scalar tensor; `None` = not computed this step (the
+/// variant does not use it), which leaves it out of the sum and the log.
+#[derive(Debug, Default)]
+pub struct LossTerms {
+    /// Eq. 5 `L_p`.
+    pub pixel: Option<Tensor>,
+    /// Eq. 6 `L_s`.
+    pub smoothness: Option<Tensor>,
+    /// Eq. 9 generator part of `L_gan`.
+    pub gan: Option<Tensor>,
+    /// Eq. 10 `L_cyc`.
+    pub cycle: Option<Tensor>,
+    /// Eq. 11 `L_gra`.
+    pub gradient: Option<Tensor>,
+    /// Eq. 12 `L_per`.
+    pub perceptual: Option<Tensor>,
+    /// Eq. 3 `L_rec`.
+    pub reconstruction: Option<Tensor>,
+    /// Eq. 4 `L_aux`.
+    pub auxiliary: Option<Tensor>,
+}
+
+impl LossTerms {
+    /// The tensor of `term`, if computed.
+    pub fn get(&self, term: LossTerm) -> Option<&Tensor> {
+        match term {
+            LossTerm::Pixel => self.pixel.as_ref(),
+            LossTerm::Smoothness => self.smoothness.as_ref(),
+            LossTerm::Gan => self.gan.as_ref(),
+            LossTerm::Cycle => self.cycle.as_ref(),
+            LossTerm::Gradient => self.gradient.as_ref(),
+            LossTerm::Perceptual => self.perceptual.as_ref(),
+            LossTerm::Reconstruction => self.reconstruction.as_ref(),
+            LossTerm::Auxiliary => self.auxiliary.as_ref(),
+        }
+    }
+}
+
+/// One logged term of a [`TotalLoss`].
+#[derive(Debug)]
+pub struct TermValue {
+    /// Which term.
+    pub term: LossTerm,
+    /// Its weight `lambda`.
+    pub weight: f64,
+    /// Its unweighted value, detached (a scalar tensor on the loss's device).
+    pub value: Tensor,
+}
+
+/// The result of [`total_loss`]: the weighted sum to back-propagate and every term's value.
+#[derive(Debug)]
+pub struct TotalLoss {
+    /// `sum_i lambda_i L_i` over the computed terms (scalar, differentiable).
+    pub total: Tensor,
+    /// The computed terms in [`LossTerm::ALL`] order, unweighted and detached.
+    pub terms: Vec<TermValue>,
+}
+
+impl TotalLoss {
+    /// The values as `(name, f64)` pairs for logging, `("total", ...)` first, then each computed
+    /// term (unweighted) by [`LossTerm::name`]. Reads the tensors back (a device sync on CUDA).
+    pub fn values(&self) -> Result<Vec<(&'static str, f64)>, LossError> {
+        let read = |t: &Tensor| {
+            t.f_double_value(&[]).map_err(|source| LossError::Torch {
+                function: "TotalLoss::values",
+                source,
+            })
+        };
+        let mut out = Vec::with_capacity(self.terms.len() + 1);
+        out.push(("total", read(&self.total)?));
+        for t in &self.terms {
+            out.push((t.term.name(), read(&t.value)?));
+        }
+        Ok(out)
+    }
+}
+
+/// Eq. 13: the weighted sum of the computed terms, `L = sum_i lambda_i L_i` over the `Some` entries of
+/// `terms`, and each term's unweighted value. Every term must be a scalar (one element) of one
+/// floating dtype and device; at least one must be present; the weights must pass
+/// [`LossWeights::validate`].
+pub fn total_loss(weights: &LossWeights, terms: &LossTerms) -> Result<TotalLoss, LossError> {
+    const F: &str = "total_loss";
+    weights.validate()?;
+    let mut total: Option<Tensor> = None;
+    let mut logged = Vec::new();
+    let mut first: Option<&Tensor> = None;
+    for term in LossTerm::ALL {
+        let Some(t) = terms.get(term) else { continue };
+        if t.numel() != 1 {
+            return Err(LossError::Shape {
+                function: F,
+                arg: term.name(),
+                expected: "a scalar loss (one element)".to_string(),
+                got: t.size(),
+            });
+        }
+        crate::check::floating(F, term.name(), t)?;
+        if let Some(f) = first {
+            crate::check::like(F, term.name(), t, "the first computed term", f, true)?;
+        } else {
+            first = Some(t);
+        }
+        let t = t.reshape([0i64; 0]);
+        let w = weights.weight(term);
+        let weighted = &t * w;
+        total = Some(match total {
+            None => weighted,
+            Some(s) => s + weighted,
+        });
+        logged.push(TermValue {
+            term,
+            weight: w,
+            value: t.detach(),
+        });
+    }
+    let total = total.ok_or(LossError::Empty {
+        function: F,
+        arg: "terms",
+        what: "at least one computed loss term",
+    })?;
+    Ok(TotalLoss {
+        total,
+        terms: logged,
+    })
+}
