@@ -1,0 +1,155 @@
+//! Pinhole camera intrinsics `K` in pixels of the image they describe.
+
+use nalgebra::Matrix3;
+use tch::{Device, Kind, Tensor};
+
+use crate::error::{Result, WarpError};
+
+/// Pinhole intrinsics in pixels, under the integer pixel-centre convention (pixel `u` covers
+/// `[u - 0.5, u + 0.5]`, `u = 0..W-1`).
+///
+/// ```text
+///     | fx  0  cx |
+/// K = |  0 fy  cy |        [u, v, 1]^T ~ K [x, y, z]^T
+///     |  0  0   1 |
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Intrinsics {
+    /// Focal length along x, pixels.
+    pub fx: f64,
+    /// Focal length along y, pixels.
+    pub fy: f64,
+    /// Principal point x, pixels.
+    pub cx: f64,
+    /// Principal point y, pixels.
+    pub cy: f64,
+}
+
+fn check_dim(arg: &'static str, value: usize) -> Result<f64> {
+    if value == 0 {
+        return Err(WarpError::InvalidValue {
+            arg,
+            value: 0.0,
+            reason: "image size must be positive",
+        });
+    }
+    // Image sizes are far below 2^53: the conversion is exact.
+    Ok(value as f64)
+}
+
+impl Intrinsics {
+    /// Intrinsics from focal lengths and principal point, all in pixels (not validated; see
+    /// [`Intrinsics::validate`]).
+    pub const fn new(fx: f64, fy: f64, cx: f64, cy: f64) -> Self {
+        Self { fx, fy, cx, cy }
+    }
+
+    /// Checks that all four values are finite and both focal lengths are positive.
+    pub fn validate(&self) -> Result<()> {
+        for (arg, v) in [("fx", self.fx), ("fy", self.fy)] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(WarpError::InvalidValue {
+                    arg,
+                    value: v,
+                    reason: "focal length must be finite and positive",
+                });
+            }
+        }
+        for (arg, v) in [("cx", self.cx), ("cy", self.cy)] {
+            if !v.is_finite() {
+                return Err(WarpError::InvalidValue {
+                    arg,
+                    value: v,
+                    reason: "principal point must be finite",
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Intrinsics from a KITTI 3x4 projection matrix `P = K [I | t]`, row-major (the 12 numbers of
+    /// a `P0:`..`P3:` line of `calib.txt`): `fx = P[0]`, `cx = P[2]`, `fy = P[5]`, `cy = P[6]`.
+    ///
+    /// Errors when the focal lengths are not finite and positive.
+    pub fn from_kitti_projection(p: &[f64; 12]) -> Result<Self> {
+        let k = Self::new(p[0], p[5], p[2], p[6]);
+        k.validate()?;
+        Ok(k)
+    }
+
+    /// The intrinsics of the same camera after resizing its image from `from_w x from_h` to
+    /// `to_w x to_h` pixels (a pyramid level): `fx, cx *= to_w / from_w`, `fy, cy *= to_h / from_h`
+    /// (the monodepth2 / DESIGN.md convention).
+    ///
+    /// Errors when a size is zero.
+    pub fn resized(&self, from_w: usize, from_h: usize, to_w: usize, to_h: usize) -> Result<Self> {
+        let sx = check_dim("to_w", to_w)? / check_dim("from_w", from_w)?;
+        let sy = check_dim("to_h", to_h)? / check_dim("from_h", from_h)?;
+        Ok(Self::new(
+            self.fx * sx,
+            self.fy * sy,
+            self.cx * sx,
+            self.cy * sy,
+        ))
+    }
+
+    /// The intrinsics that describe the horizontally flipped image (`u' = (W - 1) - u`) of width
+    /// `width`: `cx' = (W - 1) - cx`, `fx, fy, cy` unchanged. Under the integer pixel-centre
+    /// convention this is exact: a point that projects to `u` in the original image projects to
+    /// `(W - 1) - u` in the flipped one once its x coordinate is negated.
+    pub fn mirrored(&self, width: usize) -> Self {
+        // Image widths are far below 2^53: the conversion is exact.
+        let w = width as f64;
+        Self::new(self.fx, self.fy, (w - 1.0) - self.cx, self.cy)
+    }
+
+    /// The matrix `K` (3x3, pixels).
+    pub fn matrix(&self) -> Matrix3<f64> {
+        Matrix3::new(
+            self.fx, 0.0, self.cx, //
+            0.0, self.fy, self.cy, //
+            0.0, 0.0, 1.0,
+        )
+    }
+
+    /// The inverse `K^-1 = [[1/fx, 0, -cx/fx], [0, 1/fy, -cy/fy], [0, 0, 1]]` in closed form
+    /// (non-finite entries if a focal length is zero; see [`Intrinsics::validate`]).
+    pub fn inverse_matrix(&self) -> Matrix3<f64> {
+        Matrix3::new(
+            1.0 / self.fx,
+            0.0,
+            -self.cx / self.fx,
+            0.0,
+            1.0 / self.fy,
+            -self.cy / self.fy,
+            0.0,
+            0.0,
+            1.0,
+        )
+    }
+
+    /// `K` repeated over a batch: a (B, 3, 3) `f32` tensor on `device`.
+    pub fn to_tensor(&self, batch: usize, device: Device) -> Tensor {
+        matrix_tensor(&self.matrix(), batch, device)
+    }
+
+    /// `K^-1` repeated over a batch: a (B, 3, 3) `f32` tensor on `device`.
+    pub fn inverse_tensor(&self, batch: usize, device: Device) -> Tensor {
+        matrix_tensor(&self.inverse_matrix(), batch, device)
+    }
+}
+
+fn matrix_tensor(m: &Matrix3<f64>, batch: usize, device: Device) -> Tensor {
+    // Row-major order for the tensor (nalgebra stores column-major). f32 is the project's
+    // tensor precision; the narrowing is intended.
+    let rows: Vec<f32> = (0..3)
+        .flat_map(|r| (0..3).map(move |c| (r, c)))
+        .map(|(r, c)| m[(r, c)] as f32)
+        .collect();
+    let b = i64::try_from(batch).unwrap_or(i64::MAX);
+    Tensor::from_slice(&rows)
+        .view([1, 3, 3])
+        .to_device(device)
+        .repeat([b, 1, 1])
+        .to_kind(Kind::Float)
+}

@@ -1,0 +1,91 @@
+//! View reconstruction (the paper's Eq. 1) by inverse warping with bilinear sampling.
+
+use tch::Tensor;
+
+use crate::camera::{MIN_PROJECTED_DEPTH, backproject, pixel_to_grid, project};
+use crate::error::{Dim, Result, check};
+
+/// A projection counts as inside the source image when `-tol <= u <= W - 1 + tol` and likewise
+/// for `v`, with this tolerance in pixels: it absorbs the rounding of `K K^-1` (an identity warp
+/// must be valid at the last column), and border padding makes the sample exact there.
+pub const INSIDE_TOLERANCE_PX: f64 = 1e-3;
+
+/// `grid_sampler` interpolation mode: bilinear.
+pub const GRID_SAMPLE_BILINEAR: i64 = 0;
+/// `grid_sampler` padding mode: border (coordinates clamped to the image).
+pub const GRID_SAMPLE_BORDER: i64 = 1;
+
+/// The synthesised target view and where it is valid.
+#[derive(Debug)]
+pub struct Reconstruction {
+    /// The source image sampled at the target pixels' projections (B, C, H, W).
+    pub warped: Tensor,
+    /// 1 where the target pixel's point is in front of the source camera
+    /// (`z > MIN_PROJECTED_DEPTH`) and projects inside the source image (`0 <= u <= W-1`,
+    /// `0 <= v <= H-1`, pixel centres, up to [`INSIDE_TOLERANCE_PX`]), else 0: (B, 1, H, W), the kind of `src_image`, no gradient.
+    pub valid: Tensor,
+}
+
+/// Reconstructs the target view from the source image (Eq. 1):
+/// `p_src ~ K T_src_tgt D_tgt(p_tgt) K^-1 p_tgt`, `I_hat(p_tgt) = I_src<p_src>` with bilinear
+/// sampling, border padding and `align_corners = true` (integer pixel centres).
+///
+/// Shapes: `src_image` (B, C, H, W), `tgt_depth` (B, 1, H, W) metres, `t_src_tgt` (B, 4, 4)
+/// (target frame to source frame), `k` (B, 3, 3) pixels of these H x W images, H, W >= 2. All
+/// tensors are converted to the kind and device of `src_image`; the result lives there too.
+/// Differentiable w.r.t. the image, the depth, the pose and `k`.
+pub fn reconstruct(
+    src_image: &Tensor,
+    tgt_depth: &Tensor,
+    t_src_tgt: &Tensor,
+    k: &Tensor,
+) -> Result<Reconstruction> {
+    let s = check(
+        "src_image",
+        src_image,
+        &[Dim::Any("B"), Dim::Any("C"), Dim::Any("H"), Dim::Any("W")],
+    )?;
+    let (b, h, w) = (s[0], s[2], s[3]);
+    check(
+        "tgt_depth",
+        tgt_depth,
+        &[
+            Dim::Is("B", b),
+            Dim::Is("", 1),
+            Dim::Is("H", h),
+            Dim::Is("W", w),
+        ],
+    )?;
+    check(
+        "t_src_tgt",
+        t_src_tgt,
+        &[Dim::Is("B", b), Dim::Is("", 4), Dim::Is("", 4)],
+    )?;
+    check("k", k, &[Dim::Is("B", b), Dim::Is("", 3), Dim::Is("", 3)])?;
+    let to = |t: &Tensor| t.to_kind(src_image.kind()).to_device(src_image.device());
+    let (depth, t, k) = (to(tgt_depth), to(t_src_tgt), to(k));
+    let k_inv = k.f_inverse()?;
+    let points = backproject(&depth, &k_inv)?;
+    let proj = project(&points, &k, &t)?;
+    let grid = pixel_to_grid(&proj.pixels, h, w)?;
+    let warped = src_image.f_grid_sampler(&grid, GRID_SAMPLE_BILINEAR, GRID_SAMPLE_BORDER, true)?;
+    let valid = {
+        let px = proj.pixels.detach();
+        let u = px.narrow(1, 0, 1);
+        let v = px.narrow(1, 1, 1);
+        let tol = INSIDE_TOLERANCE_PX;
+        // Image sizes are small: exact in f64.
+        let (umax, vmax) = ((w - 1) as f64 + tol, (h - 1) as f64 + tol);
+        let inside = u
+            .ge(-tol)
+            .logical_and(&u.le(umax))
+            .logical_and(&v.ge(-tol))
+            .logical_and(&v.le(vmax));
+        let front = proj.z.detach().gt(MIN_PROJECTED_DEPTH);
+        inside
+            .logical_and(&front)
+            .to_kind(src_image.kind())
+            .view([b, 1, h, w])
+    };
+    Ok(Reconstruction { warped, valid })
+}
