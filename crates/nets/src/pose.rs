@@ -1,0 +1,265 @@
+//! The pose network (Section 3.B): a ResNet-18 on stacked consecutive pairs, two fully connected
+//! layers, a per-pair initial-pose head, a 2-layer bidirectional LSTM over the snippet's pairs and a
+//! 6-DoF regressor; plus SfMLearner-style explainability masks per pair.
+
+use crate::decoder::{Decoder, DecoderConfig};
+use crate::error::{NetsError, Result};
+use crate::layers::{Linear, check_dims, linear};
+use crate::lstm::{BiLstm, LstmConfig};
+use crate::resnet::{ENCODER_STRIDE, EncoderConfig, NUM_FEATURES, ResNetEncoder};
+use tch::{Tensor, nn};
+
+/// Degrees of freedom of a pose `[wx, wy, wz, tx, ty, tz]` (axis-angle + translation).
+pub const POSE_DOF: i64 = 6;
+/// Scale applied to the regressed poses (SfMLearner / monodepth2: 0.01).
+pub const POSE_SCALE: f64 = 0.01;
+/// The paper's dropout rate.
+pub const DEFAULT_DROPOUT: f64 = 0.3;
+/// The paper's LSTM hidden units per direction.
+pub const DEFAULT_LSTM_HIDDEN: i64 = 1000;
+/// The paper's LSTM layers.
+pub const DEFAULT_LSTM_LAYERS: i64 = 2;
+/// Frames stacked per pair.
+const FRAMES_PER_PAIR: i64 = 2;
+
+/// Configuration of a [`PoseNet`]. Read from TOML, missing fields take [`PoseNetConfig::default`]'s
+/// values, but a partial `[encoder]` table takes [`EncoderConfig::default`]'s for its missing fields
+/// (ResNet-50, one frame): write `layers = 18` and `in_frames = 2` there.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PoseNetConfig {
+    /// The pair encoder; its `in_frames` must be 2 (ResNet-18 in the paper).
+    pub encoder: EncoderConfig,
+    /// Width of the two fully connected layers after global average pooling.
+    pub feature_dim: i64,
+    /// Dropout after each fully connected layer (training only).
+    pub dropout: f64,
+    /// LSTM hidden units per direction.
+    pub lstm_hidden: i64,
+    /// LSTM layers (bidirectional).
+    pub lstm_layers: i64,
+    /// Whether the network predicts explainability masks.
+    pub predict_masks: bool,
+    /// The explainability-mask decoder (`out_channels` forced to 1), used when `predict_masks`.
+    pub mask_decoder: DecoderConfig,
+    /// Scale of the regressed poses.
+    pub pose_scale: f64,
+}
+
+impl Default for PoseNetConfig {
+    /// The paper's: ResNet-18 on pairs, features 512, dropout 0.3, BiLSTM 2 x 1000, masks, scale 0.01.
+    fn default() -> Self {
+        PoseNetConfig {
+            encoder: EncoderConfig {
+                layers: 18,
+                in_frames: FRAMES_PER_PAIR,
+                base_width: 64,
+            },
+            feature_dim: 512,
+            dropout: DEFAULT_DROPOUT,
+            lstm_hidden: DEFAULT_LSTM_HIDDEN,
+            lstm_layers: DEFAULT_LSTM_LAYERS,
+            predict_masks: true,
+            mask_decoder: DecoderConfig::default(),
+            pose_scale: POSE_SCALE,
+        }
+    }
+}
+
+impl PoseNetConfig {
+    /// A small one (ResNet-18 of width 8, features 32, LSTM 2 x 16, tiny mask decoder) for tests.
+    pub fn tiny() -> Self {
+        PoseNetConfig {
+            encoder: EncoderConfig {
+                layers: 18,
+                in_frames: FRAMES_PER_PAIR,
+                base_width: 8,
+            },
+            feature_dim: 32,
+            dropout: DEFAULT_DROPOUT,
+            lstm_hidden: 16,
+            lstm_layers: DEFAULT_LSTM_LAYERS,
+            predict_masks: true,
+            mask_decoder: DecoderConfig::tiny(),
+            pose_scale: POSE_SCALE,
+        }
+    }
+}
+
+/// What [`PoseNet::forward_t`] returns for a snippet of `L` frames.
+#[derive(Debug)]
+pub struct PoseOutput {
+    /// Pose of each consecutive pair (frame i, frame i+1), (B, L-1, 6), `[wx, wy, wz, tx, ty, tz]`.
+    pub poses: Tensor,
+    /// The per-pair head's initial estimates fed to the LSTM, (B, L-1, 6).
+    pub initial_poses: Tensor,
+    /// Sigmoid explainability masks per pair at scales 0..3, (B, L-1, H/2^s, W/2^s); empty when
+    /// the network has no mask decoder.
+    pub masks: Vec<Tensor>,
+}
+
+/// The CNN + BiLSTM pose network.
+///
+/// For a snippet (B, L, 3, H, W) in [0, 1], pair `i` stacks frames i and i+1 along channels,
+/// `x_i` (B(L-1), 6, H, W). Then `f_i = drop(relu(fc2(drop(relu(fc1(gap(layer4(x_i))))))))`,
+/// the initial pose `q_i = 0.01 * init_pose(f_i)`, the LSTM input `[f_i, q_{i-1}]` with `q_{-1} = 0`,
+/// `h = BiLSTM(...)` over i = 0..L-2 and `p_i = 0.01 * regressor(h_i)`. Masks come from a decoder on
+/// the pair's encoder features. Parameters: `encoder.*` (torchvision names, conv1 with 6 input
+/// channels), `fc1`, `fc2`, `init_pose`, `lstm.*` (nn.LSTM names), `regressor`, `mask_decoder.*`.
+#[derive(Debug)]
+pub struct PoseNet {
+    encoder: ResNetEncoder,
+    fc1: Linear,
+    fc2: Linear,
+    init_pose: Linear,
+    lstm: BiLstm,
+    regressor: Linear,
+    mask_decoder: Option<Decoder>,
+    config: PoseNetConfig,
+}
+
+impl PoseNet {
+    /// Creates the network's variables under `path`.
+    pub fn new(path: &nn::Path, config: &PoseNetConfig) -> Result<Self> {
+        if config.encoder.in_frames != FRAMES_PER_PAIR {
+            return Err(NetsError::Config {
+                field: "encoder.in_frames",
+                reason: format!(
+                    "{} (the pose net stacks pairs: 2)",
+                    config.encoder.in_frames
+                ),
+            });
+        }
+        if config.feature_dim < 1 {
+            return Err(NetsError::Config {
+                field: "feature_dim",
+                reason: format!("{} < 1", config.feature_dim),
+            });
+        }
+        if !(0.0..1.0).contains(&config.dropout) {
+            return Err(NetsError::Config {
+                field: "dropout",
+                reason: format!("{} not in [0, 1)", config.dropout),
+            });
+        }
+        let encoder = ResNetEncoder::new(&(path / "encoder"), &config.encoder)?;
+        let ch = encoder.feature_channels();
+        let fc1 = linear(&(path / "fc1"), ch[NUM_FEATURES - 1], config.feature_dim)?;
+        let fc2 = linear(&(path / "fc2"), config.feature_dim, config.feature_dim)?;
+        let init_pose = linear(&(path / "init_pose"), config.feature_dim, POSE_DOF)?;
+        let lstm_config = LstmConfig {
+            input_size: config.feature_dim + POSE_DOF,
+            hidden_size: config.lstm_hidden,
+            num_layers: config.lstm_layers,
+            bidirectional: true,
+            dropout: 0.0,
+        };
+        let lstm = BiLstm::new(&(path / "lstm"), &lstm_config)?;
+        let regressor = linear(&(path / "regressor"), 2 * config.lstm_hidden, POSE_DOF)?;
+        let mask_decoder = if config.predict_masks {
+            let dc = config.mask_decoder.with_out_channels(1);
+            Some(Decoder::new(&(path / "mask_decoder"), ch, &dc)?)
+        } else {
+            None
+        };
+        Ok(PoseNet {
+            encoder,
+            fc1,
+            fc2,
+            init_pose,
+            lstm,
+            regressor,
+            mask_decoder,
+            config: config.clone(),
+        })
+    }
+
+    /// The configuration it was built with.
+    pub fn config(&self) -> &PoseNetConfig {
+        &self.config
+    }
+
+    /// Poses and masks of `snippet` (B, L, 3, H, W), L >= 2, H and W multiples of 32.
+    pub fn forward_t(&self, snippet: &Tensor, train: bool) -> Result<PoseOutput> {
+        self.run(snippet, train, true)
+    }
+
+    /// Poses only (the test-time path: the mask decoder is skipped, `masks` is empty).
+    pub fn poses_t(&self, snippet: &Tensor, train: bool) -> Result<PoseOutput> {
+        self.run(snippet, train, false)
+    }
+
+    fn run(&self, snippet: &Tensor, train: bool, with_masks: bool) -> Result<PoseOutput> {
+        let expected =
+            format!("(B, L, 3, H, W) with L >= 2 and H, W multiples of {ENCODER_STRIDE}");
+        let size = check_dims(snippet, "snippet", 5, &expected)?;
+        let (b, l, h, w) = (size[0], size[1], size[3], size[4]);
+        if b < 1
+            || l < 2
+            || size[2] != 3
+            || h % ENCODER_STRIDE != 0
+            || w % ENCODER_STRIDE != 0
+            || h < 1
+            || w < 1
+        {
+            return Err(NetsError::Shape {
+                arg: "snippet",
+                expected,
+                got: size,
+            });
+        }
+        let n = l - 1;
+        let prev = snippet.f_narrow(1, 0, n)?;
+        let next = snippet.f_narrow(1, 1, n)?;
+        let pairs =
+            Tensor::f_cat(&[&prev, &next], 2)?.f_reshape([b * n, 3 * FRAMES_PER_PAIR, h, w])?;
+        let features = self.encoder.forward_t(&pairs, train)?;
+        let pooled = features[NUM_FEATURES - 1]
+            .f_adaptive_avg_pool2d([1, 1])?
+            .f_flatten(1, -1)?;
+        let f = self
+            .fc1
+            .forward(&pooled)?
+            .f_relu()?
+            .f_dropout(self.config.dropout, train)?;
+        let f = self
+            .fc2
+            .forward(&f)?
+            .f_relu()?
+            .f_dropout(self.config.dropout, train)?;
+        let initial = self
+            .init_pose
+            .forward(&f)?
+            .f_mul_scalar(self.config.pose_scale)?
+            .f_view([b, n, POSE_DOF])?;
+        let zeros = Tensor::f_zeros([b, 1, POSE_DOF], (initial.kind(), initial.device()))?;
+        let previous = Tensor::f_cat(&[&zeros, &initial.f_narrow(1, 0, n - 1)?], 1)?;
+        let lstm_in = Tensor::f_cat(&[&f.f_view([b, n, self.config.feature_dim])?, &previous], 2)?;
+        let hidden = self.lstm.forward_t(&lstm_in, train)?;
+        let poses = self
+            .regressor
+            .forward(&hidden)?
+            .f_mul_scalar(self.config.pose_scale)?;
+        let masks = match self.mask_decoder.as_ref().filter(|_| with_masks) {
+            Some(dec) => dec
+                .forward(&features)?
+                .into_iter()
+                .map(|m| {
+                    let s = m.size();
+                    Ok(m.f_view([b, n, s[2], s[3]])?)
+                })
+                .collect::<Result<Vec<_>>>()?,
+            None => Vec::new(),
+        };
+        Ok(PoseOutput {
+            poses,
+            initial_poses: initial,
+            masks,
+        })
+    }
+
+    /// The pair encoder.
+    pub fn encoder(&self) -> &ResNetEncoder {
+        &self.encoder
+    }
+}

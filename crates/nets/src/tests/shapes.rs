@@ -1,0 +1,351 @@
+//! Output shapes at 128x416, 192x640 and odd multiples of 32; input validation.
+
+use super::images;
+use crate::{
+    ClearImageNet, DecoderConfig, DepthNet, Discriminator, DiscriminatorConfig, EncoderConfig,
+    EncoderDecoderConfig, MultiTaskDepthNet, NetsError, PoseNet, PoseNetConfig, ResNetEncoder,
+    Vgg16Features, VggConfig,
+};
+use tch::{Device, Kind, Tensor, nn::VarStore};
+
+/// KITTI SfMLearner size, monodepth2 size, and a size whose /32 is odd in both dimensions.
+const SIZES: [(i64, i64); 3] = [(128, 416), (192, 640), (160, 224)];
+
+fn assert_pyramid(outs: &[Tensor], b: i64, c: i64, h: i64, w: i64) {
+    assert_eq!(outs.len(), 4);
+    for (s, o) in outs.iter().enumerate() {
+        assert_eq!(o.size(), vec![b, c, h >> s, w >> s], "scale {s}");
+        let (lo, hi) = (o.min().double_value(&[]), o.max().double_value(&[]));
+        assert!(
+            lo >= 0.0 && hi <= 1.0,
+            "sigmoid output out of [0, 1]: {lo} {hi}"
+        );
+    }
+}
+
+#[test]
+fn encoders_give_five_maps_at_halving_resolution() {
+    let _g = tch::no_grad_guard();
+    for layers in [18, 34, 50] {
+        let vs = VarStore::new(Device::Cpu);
+        let cfg = EncoderConfig {
+            layers,
+            in_frames: 1,
+            base_width: 8,
+        };
+        let enc = ResNetEncoder::new(&vs.root(), &cfg).unwrap();
+        let ch = cfg.feature_channels().unwrap();
+        for (h, w) in SIZES {
+            let feats = enc.forward_t(&images(1, 3, h, w), false).unwrap();
+            assert_eq!(feats.len(), 5);
+            for (i, f) in feats.iter().enumerate() {
+                assert_eq!(
+                    f.size(),
+                    vec![1, ch[i], h >> (i + 1), w >> (i + 1)],
+                    "layers {layers} map {i}"
+                );
+            }
+        }
+    }
+    let full = |layers| {
+        EncoderConfig {
+            layers,
+            in_frames: 1,
+            base_width: 64,
+        }
+        .feature_channels()
+        .unwrap()
+    };
+    assert_eq!(full(18), [64, 64, 128, 256, 512]);
+    assert_eq!(full(50), [64, 256, 512, 1024, 2048]);
+}
+
+#[test]
+fn depth_multitask_and_clear_nets_give_four_scales() {
+    let _g = tch::no_grad_guard();
+    let vs = VarStore::new(Device::Cpu);
+    let cfg = EncoderDecoderConfig::tiny();
+    let depth = DepthNet::new(&(vs.root() / "depth"), &cfg).unwrap();
+    let multi = MultiTaskDepthNet::new(&(vs.root() / "multi"), &cfg).unwrap();
+    let clear = ClearImageNet::new(&(vs.root() / "clear"), &cfg).unwrap();
+    for (h, w) in SIZES {
+        let x = images(2, 3, h, w);
+        assert_pyramid(&depth.forward_t(&x, false).unwrap(), 2, 1, h, w);
+        let out = multi.forward_t(&x, true).unwrap();
+        assert_pyramid(&out.disparities, 2, 1, h, w);
+        assert_pyramid(&out.transmissions, 2, 1, h, w);
+        assert_pyramid(&multi.disparities_t(&x, false).unwrap(), 2, 1, h, w);
+        assert_pyramid(&clear.forward_t(&x, false).unwrap(), 2, 3, h, w);
+    }
+}
+
+#[test]
+fn full_size_resnet50_depth_net_at_kitti_size() {
+    let _g = tch::no_grad_guard();
+    let vs = VarStore::new(Device::Cpu);
+    let net = DepthNet::new(&vs.root(), &EncoderDecoderConfig::default()).unwrap();
+    assert_pyramid(
+        &net.forward_t(&images(1, 3, 128, 416), false).unwrap(),
+        1,
+        1,
+        128,
+        416,
+    );
+}
+
+#[test]
+fn pose_net_gives_poses_and_masks_per_pair() {
+    let _g = tch::no_grad_guard();
+    let vs = VarStore::new(Device::Cpu);
+    let net = PoseNet::new(&vs.root(), &PoseNetConfig::tiny()).unwrap();
+    for (h, w) in SIZES {
+        for l in [2, 3, 5] {
+            let snippet = Tensor::rand([2, l, 3, h, w], (Kind::Float, Device::Cpu));
+            let out = net.forward_t(&snippet, false).unwrap();
+            assert_eq!(out.poses.size(), vec![2, l - 1, 6]);
+            assert_eq!(out.initial_poses.size(), vec![2, l - 1, 6]);
+            assert_eq!(out.masks.len(), 4);
+            for (s, m) in out.masks.iter().enumerate() {
+                assert_eq!(m.size(), vec![2, l - 1, h >> s, w >> s]);
+            }
+        }
+    }
+    let no_masks = PoseNet::new(
+        &(vs.root() / "nm"),
+        &PoseNetConfig {
+            predict_masks: false,
+            ..PoseNetConfig::tiny()
+        },
+    )
+    .unwrap();
+    let out = no_masks
+        .forward_t(
+            &Tensor::rand([1, 2, 3, 64, 64], (Kind::Float, Device::Cpu)),
+            false,
+        )
+        .unwrap();
+    assert!(out.masks.is_empty());
+    let snippet = Tensor::rand([1, 3, 3, 64, 64], (Kind::Float, Device::Cpu));
+    let (full, fast) = (
+        net.forward_t(&snippet, false).unwrap(),
+        net.poses_t(&snippet, false).unwrap(),
+    );
+    assert!(fast.masks.is_empty());
+    assert!(full.poses.equal(&fast.poses));
+}
+
+#[test]
+fn full_size_pose_net_on_one_pair() {
+    let _g = tch::no_grad_guard();
+    let vs = VarStore::new(Device::Cpu);
+    let net = PoseNet::new(&vs.root(), &PoseNetConfig::default()).unwrap();
+    let out = net
+        .forward_t(
+            &Tensor::rand([1, 2, 3, 128, 416], (Kind::Float, Device::Cpu)),
+            false,
+        )
+        .unwrap();
+    assert_eq!(out.poses.size(), vec![1, 1, 6]);
+    // Outputs are scaled by 0.01: with a random init they are small.
+    assert!(out.poses.abs().max().double_value(&[]) < 0.1);
+}
+
+#[test]
+fn pair_features_do_not_depend_on_the_rest_of_the_snippet() {
+    // The per-pair initial pose sees only its pair: pair 0 of [a, b, c] equals that of [a, b].
+    let _g = tch::no_grad_guard();
+    let vs = VarStore::new(Device::Cpu);
+    let net = PoseNet::new(&vs.root(), &PoseNetConfig::tiny()).unwrap();
+    let snippet = Tensor::rand([1, 3, 3, 64, 96], (Kind::Float, Device::Cpu));
+    let long = net.forward_t(&snippet, false).unwrap();
+    let short = net.forward_t(&snippet.narrow(1, 0, 2), false).unwrap();
+    let a = long.initial_poses.narrow(1, 0, 1);
+    assert!(super::max_abs_diff(&a, &short.initial_poses) < 1e-7);
+    assert!(super::max_abs_diff(&long.masks[0].narrow(1, 0, 1), &short.masks[0]) < 1e-6);
+    // The bidirectional LSTM does see the whole snippet.
+    assert!(super::max_abs_diff(&long.poses.narrow(1, 0, 1), &short.poses) > 0.0);
+}
+
+#[test]
+fn discriminator_scores_each_image() {
+    let _g = tch::no_grad_guard();
+    let vs = VarStore::new(Device::Cpu);
+    let tiny = Discriminator::new(&(vs.root() / "t"), &DiscriminatorConfig::tiny()).unwrap();
+    let full = Discriminator::new(&(vs.root() / "f"), &DiscriminatorConfig::default()).unwrap();
+    for (h, w) in SIZES {
+        assert_eq!(
+            tiny.forward_t(&images(3, 3, h, w), true).unwrap().size(),
+            vec![3, 1]
+        );
+    }
+    assert_eq!(
+        full.forward_t(&images(2, 3, 128, 416), false)
+            .unwrap()
+            .size(),
+        vec![2, 1]
+    );
+}
+
+#[test]
+fn vgg_features_at_relu5_1() {
+    let _g = tch::no_grad_guard();
+    let vs = VarStore::new(Device::Cpu);
+    let vgg = Vgg16Features::new(&vs.root(), &VggConfig::tiny()).unwrap();
+    for (h, w) in SIZES {
+        // relu5_1 follows four max pools; width 8 / 64 of torchvision's 512.
+        assert_eq!(
+            vgg.forward(&images(1, 3, h, w)).unwrap().size(),
+            vec![1, 64, h / 16, w / 16]
+        );
+    }
+}
+
+#[test]
+fn wrong_inputs_are_typed_errors() {
+    let vs = VarStore::new(Device::Cpu);
+    let depth = DepthNet::new(&vs.root(), &EncoderDecoderConfig::tiny()).unwrap();
+    let shape_err =
+        |r: crate::Result<Vec<Tensor>>| matches!(r, Err(NetsError::Shape { arg: "images", .. }));
+    assert!(
+        shape_err(depth.forward_t(&images(1, 4, 64, 64), false)),
+        "4 channels"
+    );
+    assert!(
+        shape_err(depth.forward_t(&images(1, 3, 64, 70), false)),
+        "width not a multiple of 32"
+    );
+    assert!(shape_err(depth.forward_t(
+        &Tensor::rand([3, 64, 64], (Kind::Float, Device::Cpu)),
+        false
+    )));
+    let double = Tensor::rand([1, 3, 64, 64], (Kind::Double, Device::Cpu));
+    assert!(matches!(
+        depth.forward_t(&double, false),
+        Err(NetsError::Dtype { .. })
+    ));
+
+    let pose = PoseNet::new(&(vs.root() / "pose"), &PoseNetConfig::tiny()).unwrap();
+    let single = Tensor::rand([1, 1, 3, 64, 64], (Kind::Float, Device::Cpu));
+    assert!(matches!(
+        pose.forward_t(&single, false),
+        Err(NetsError::Shape { arg: "snippet", .. })
+    ));
+    assert!(matches!(
+        pose.forward_t(&images(1, 6, 64, 64), false),
+        Err(NetsError::Shape { arg: "snippet", .. })
+    ));
+
+    let dec = crate::Decoder::new(
+        &(vs.root() / "dec"),
+        [8, 8, 16, 32, 64],
+        &DecoderConfig::tiny(),
+    )
+    .unwrap();
+    let feats = ResNetEncoder::new(&(vs.root() / "e"), &EncoderConfig::tiny())
+        .unwrap()
+        .forward_t(&images(1, 3, 64, 64), false)
+        .unwrap();
+    assert!(dec.forward(&feats).is_ok());
+    assert!(matches!(
+        dec.forward(&feats[..4]),
+        Err(NetsError::Shape {
+            arg: "features",
+            ..
+        })
+    ));
+    let swapped = vec![
+        feats[0].shallow_clone(),
+        feats[2].shallow_clone(),
+        feats[1].shallow_clone(),
+        feats[3].shallow_clone(),
+        feats[4].shallow_clone(),
+    ];
+    assert!(matches!(
+        dec.forward(&swapped),
+        Err(NetsError::Shape {
+            arg: "features",
+            ..
+        })
+    ));
+}
+
+#[test]
+fn bad_configs_are_typed_errors() {
+    let vs = VarStore::new(Device::Cpu);
+    let bad = EncoderConfig {
+        layers: 20,
+        ..EncoderConfig::default()
+    };
+    assert!(matches!(
+        ResNetEncoder::new(&vs.root(), &bad),
+        Err(NetsError::Config {
+            field: "layers",
+            ..
+        })
+    ));
+    let two = EncoderDecoderConfig {
+        encoder: EncoderConfig {
+            in_frames: 2,
+            ..EncoderConfig::tiny()
+        },
+        ..EncoderDecoderConfig::tiny()
+    };
+    assert!(matches!(
+        DepthNet::new(&vs.root(), &two),
+        Err(NetsError::Config {
+            field: "encoder.in_frames",
+            ..
+        })
+    ));
+    let one = PoseNetConfig {
+        encoder: EncoderConfig::tiny(),
+        ..PoseNetConfig::tiny()
+    };
+    assert!(matches!(
+        PoseNet::new(&vs.root(), &one),
+        Err(NetsError::Config {
+            field: "encoder.in_frames",
+            ..
+        })
+    ));
+    let vgg = VggConfig {
+        output_layer: 31,
+        ..VggConfig::tiny()
+    };
+    assert!(matches!(
+        Vgg16Features::new(&vs.root(), &vgg),
+        Err(NetsError::Config {
+            field: "output_layer",
+            ..
+        })
+    ));
+}
+
+#[test]
+fn configs_read_from_toml_with_defaults() {
+    let enc: EncoderConfig = toml::from_str("layers = 34").unwrap();
+    assert_eq!(
+        enc,
+        EncoderConfig {
+            layers: 34,
+            ..EncoderConfig::default()
+        }
+    );
+    let pose = PoseNetConfig::tiny();
+    let text = toml::to_string(&pose).unwrap();
+    assert_eq!(toml::from_str::<PoseNetConfig>(&text).unwrap(), pose);
+    let partial: PoseNetConfig =
+        toml::from_str("lstm_hidden = 64\n[encoder]\nbase_width = 16").unwrap();
+    assert_eq!(partial.lstm_hidden, 64);
+    assert_eq!(partial.encoder.base_width, 16);
+    // A partial nested table takes the nested type's defaults (documented on PoseNetConfig).
+    assert_eq!(
+        partial.encoder.in_frames,
+        EncoderConfig::default().in_frames
+    );
+    assert!(PoseNet::new(&VarStore::new(Device::Cpu).root(), &partial).is_err());
+    assert!(
+        toml::from_str::<EncoderConfig>("depth = 18").is_err(),
+        "unknown fields are rejected"
+    );
+}
