@@ -16,6 +16,12 @@ fn vgg16_features_drive_the_perceptual_loss() {
     let loss = perceptual_loss(&vgg, &pred, &target, None).unwrap();
     assert!(loss.double_value(&[]) > 0.0);
     loss.backward();
-    assert!(pred.grad().abs().sum(Kind::Float).double_value(&[]) > 0.0, "gradient must reach the image");
-    assert!(vs.trainable_variables().is_empty(), "the extractor stays frozen");
+    assert!(
+        pred.grad().abs().sum(Kind::Float).double_value(&[]) > 0.0,
+        "gradient must reach the image"
+    );
+    assert!(
+        vs.trainable_variables().is_empty(),
+        "the extractor stays frozen"
+    );
 }
