@@ -10,7 +10,7 @@ TORCH_VERSION := 2.11.0
 TORCHVISION_VERSION := 0.26.0
 STAMP := $(VENV)/.fogvo-torch-$(TORCH_VERSION)
 
-.PHONY: all setup build test lint fmt bench demo clean
+.PHONY: all setup build test lint fmt bench demo reproduce-synthetic clean
 
 all: build
 
@@ -50,6 +50,31 @@ fmt:
 
 bench: setup
 	$(CARGO) bench --workspace
+
+# `make demo`: render a small embedded world (11 sequences x 80 frames at 64x192) if absent, train the
+# complete method with tiny networks on the CPU (configs/demo.toml), evaluate it beside two trivial
+# baselines and write runs/demo/report.md (tables, plots).
+REPRO := ./target/release/repro
+DEMO_DATA := data/demo
+DEMO_OUT := runs/demo
+
+demo: build
+	@test -f $(DEMO_DATA)/manifest.json || $(REPRO) synth --out $(DEMO_DATA) --sequences 11 --frames 80 --size 64x192 --quiet
+	$(REPRO) ablation --configs configs --variants demo --data $(DEMO_DATA) --out $(DEMO_OUT) --device cpu --baselines --quiet
+	@echo "demo report: $(DEMO_OUT)/report.md"
+
+# `make reproduce-synthetic`: the five ablation variants (configs/{baseline,cycle,robust,multitask,complete}.toml,
+# the paper's network sizes) on the embedded world at 128x416; resumable. SYNTH_STEPS overrides the configs'
+# run.steps (e.g. `make reproduce-synthetic SYNTH_STEPS=2000`), DEVICE picks cpu/cuda/auto.
+SYNTH_DATA := data/synth
+SYNTH_OUT := runs/synthetic
+SYNTH_STEPS ?=
+DEVICE ?= auto
+
+reproduce-synthetic: build
+	@test -f $(SYNTH_DATA)/manifest.json || $(REPRO) synth --out $(SYNTH_DATA) --sequences 11 --frames 300 --size 128x416
+	$(REPRO) ablation --configs configs --data $(SYNTH_DATA) --out $(SYNTH_OUT) --device $(DEVICE) --baselines --resume --quiet $(if $(SYNTH_STEPS),--steps $(SYNTH_STEPS))
+	@echo "tables: $(SYNTH_OUT)/tables.md, report: $(SYNTH_OUT)/report.md"
 
 clean:
 	$(CARGO) clean

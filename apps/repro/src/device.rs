@@ -38,7 +38,11 @@ pub fn parse_device(spec: &str) -> anyhow::Result<Device> {
         "cpu" => Ok(Device::Cpu),
         "auto" => {
             load_cuda_backend();
-            Ok(if tch::Cuda::is_available() { Device::Cuda(0) } else { Device::Cpu })
+            Ok(if tch::Cuda::is_available() {
+                Device::Cuda(0)
+            } else {
+                Device::Cpu
+            })
         }
         _ => {
             let index = match spec.strip_prefix("cuda") {
@@ -46,7 +50,9 @@ pub fn parse_device(spec: &str) -> anyhow::Result<Device> {
                 Some(rest) => rest
                     .strip_prefix(':')
                     .and_then(|n| n.parse::<usize>().ok())
-                    .with_context(|| format!("--device {spec:?}: expected cuda:N with a device index"))?,
+                    .with_context(|| {
+                        format!("--device {spec:?}: expected cuda:N with a device index")
+                    })?,
                 None => bail!("--device {spec:?}: expected one of auto, cpu, cuda, cuda:N"),
             };
             if !load_cuda_backend() || !tch::Cuda::is_available() {
@@ -70,7 +76,10 @@ mod tests {
         assert_eq!(parse_device("cpu").unwrap(), Device::Cpu);
         assert_eq!(parse_device(" CPU ").unwrap(), Device::Cpu);
         let err = parse_device("gpu").unwrap_err().to_string();
-        assert!(err.contains("gpu") && err.contains("auto, cpu, cuda"), "{err}");
+        assert!(
+            err.contains("gpu") && err.contains("auto, cpu, cuda"),
+            "{err}"
+        );
         let err = parse_device("cuda:x").unwrap_err().to_string();
         assert!(err.contains("cuda:N"), "{err}");
     }

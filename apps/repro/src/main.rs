@@ -4,7 +4,16 @@
 
 use clap::{Parser, Subcommand};
 
+mod ablation;
+mod data;
 mod device;
+mod eval;
+mod fog;
+mod kitti;
+mod plots;
+mod report;
+mod synth;
+mod train;
 
 /// Self-supervised monocular VO and depth in fog: data, training, evaluation, tables.
 #[derive(Parser, Debug)]
@@ -18,12 +27,43 @@ struct Cli {
 enum Command {
     /// Print the libtorch build and the devices it sees.
     Info,
+    /// Render the embedded synthetic foggy driving world in the KITTI odometry layout.
+    Synth(synth::SynthArgs),
+    /// Index a KITTI-layout tree with the training data pipeline and measure the batch loader.
+    Dataset(data::DatasetArgs),
+    /// Synthesise fog over a KITTI tree (or one image) with the Foggy Cityscapes pipeline.
+    Fog(fog::FogArgs),
+    /// Train a variant of the cycled-GAN method from a config (configs/<variant>.toml).
+    Train(train::TrainArgs),
+    /// Evaluate a trained run: depth metrics or pose (snippet ATE, trajectories).
+    #[command(subcommand)]
+    Eval(eval::EvalCommand),
+    /// Depth maps and a trajectory for any folder of frames, from a trained run.
+    Infer(eval::InferArgs),
+    /// Train and evaluate the ablation variants; write tables.md, tables.json, report.md and plots.
+    Ablation(ablation::AblationArgs),
+    /// Evaluate existing runs (optionally with trivial baselines) and write the tables and report.
+    Report(ablation::ReportArgs),
+    /// KITTI metrics without a trained run: `eval-traj`, `snippets`, `eval-snippets`, `eval-depth` (as fogvo-eval).
+    #[command(flatten)]
+    Metrics(fogvo_metrics::cli::EvalCommand),
 }
 
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     match cli.command {
         Command::Info => info(),
+        Command::Synth(args) => synth::run(&args),
+        Command::Dataset(args) => data::run(&args),
+        Command::Fog(args) => fog::run(&args),
+        Command::Train(args) => train::run(&args).map(|s| {
+            println!("{}", serde_json::to_string_pretty(&s).unwrap_or_default());
+        }),
+        Command::Eval(cmd) => eval::run(&cmd),
+        Command::Infer(args) => eval::infer(&args),
+        Command::Ablation(args) => ablation::ablation(&args),
+        Command::Report(args) => ablation::report_cmd(&args),
+        Command::Metrics(cmd) => Ok(fogvo_metrics::cli::run(&cmd)?),
     }
 }
 

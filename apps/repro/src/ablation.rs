@@ -1,0 +1,696 @@
+//! `repro ablation` (train + evaluate the variants, then the tables and plots) and `repro report`
+//! (evaluate existing runs, optionally with the two trivial baselines, and write `report.md`).
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use tch::Tensor;
+
+use crate::eval::{self, DepthEvalOptions, Model, PoseResult};
+use crate::plots::{self, Rgb, Series};
+use crate::report::{self, ABLATION_ROWS, Outcome, TableInputs, VariantResult};
+use crate::train::config::TrainConfig;
+use crate::train::rundir::{RunDir, read_jsonl, write_atomic};
+use crate::train::{self, TrainArgs};
+
+/// `repro ablation` arguments.
+#[derive(clap::Args, Debug)]
+pub struct AblationArgs {
+    /// Folder of variant configs (baseline, cycle, robust, multitask, complete .toml).
+    #[arg(long, default_value = "configs")]
+    pub configs: PathBuf,
+    /// Data root (overrides each config's data.root).
+    #[arg(long)]
+    pub data: Option<PathBuf>,
+    /// Output folder: one run folder per variant, tables.md, tables.json, report.md, plots/.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Comma-separated config names to run instead of the paper's five (e.g. `demo`).
+    #[arg(long)]
+    pub variants: Option<String>,
+    /// Steps per variant (overrides run.steps).
+    #[arg(long)]
+    pub steps: Option<u64>,
+    /// Take everything but `[method]` (and the run name) from this config, e.g. `configs/demo.toml` to
+    /// run the five variants with the demo's tiny networks and sizes.
+    #[arg(long)]
+    pub base: Option<PathBuf>,
+    /// Device (overrides run.device).
+    #[arg(long)]
+    pub device: Option<String>,
+    /// Folder of torchvision weights.
+    #[arg(long)]
+    pub weights: Option<PathBuf>,
+    /// Continue interrupted variant runs from their checkpoints.
+    #[arg(long)]
+    pub resume: bool,
+    /// Also measure the trivial baselines (per-row-mean depth, constant-velocity pose).
+    #[arg(long)]
+    pub baselines: bool,
+    /// Evaluate depth on every n-th test frame.
+    #[arg(long, default_value_t = 1)]
+    pub every: usize,
+    /// No progress bars.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// `repro report` arguments.
+#[derive(clap::Args, Debug)]
+pub struct ReportArgs {
+    /// Trained run folders (repeat the flag).
+    #[arg(long = "run", required = true)]
+    pub runs: Vec<PathBuf>,
+    /// Data root (default: the first run's data.root).
+    #[arg(long)]
+    pub data: Option<PathBuf>,
+    /// Output folder for tables.md, tables.json, report.md and plots/.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Also measure the trivial baselines.
+    #[arg(long)]
+    pub baselines: bool,
+    /// Evaluate depth on every n-th test frame.
+    #[arg(long, default_value_t = 1)]
+    pub every: usize,
+    /// Device.
+    #[arg(long, default_value = "auto")]
+    pub device: String,
+}
+
+/// A trained (or failed) variant.
+struct RunRecord {
+    variant: String,
+    run_dir: PathBuf,
+    train: Result<Option<train::TrainSummary>, String>,
+}
+
+fn variant_configs(dir: &Path, list: Option<&str>) -> Result<Vec<PathBuf>> {
+    let names: Vec<String> = match list {
+        Some(l) => l
+            .split(',')
+            .map(|s| s.trim().to_string())
+            .filter(|s| !s.is_empty())
+            .collect(),
+        None => ABLATION_ROWS.iter().map(|(k, _)| k.to_string()).collect(),
+    };
+    let mut out = Vec::new();
+    for n in names {
+        let p = dir.join(format!("{n}.toml"));
+        if !p.is_file() {
+            bail!("no config {}", p.display());
+        }
+        out.push(p);
+    }
+    Ok(out)
+}
+
+/// Runs `repro ablation`.
+pub fn ablation(a: &AblationArgs) -> Result<()> {
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let mut records = Vec::new();
+    let base = a.base.as_deref().map(TrainConfig::load).transpose()?;
+    for variant_path in variant_configs(&a.configs, a.variants.as_deref())? {
+        let variant = TrainConfig::load(&variant_path)?;
+        let (cfg, cfg_path) = match &base {
+            Some(b) => {
+                let mut c = b.clone();
+                c.method = variant.method;
+                c.run.name = variant.run.name.clone();
+                let p = a.out.join(format!("{}.config.toml", c.run.name));
+                write_atomic(&p, c.to_toml_string()?.as_bytes())?;
+                (c, p)
+            }
+            None => (variant, variant_path.clone()),
+        };
+        let run_dir = a.out.join(&cfg.run.name);
+        let args = TrainArgs {
+            config: cfg_path.clone(),
+            data: a.data.clone(),
+            out: Some(run_dir.clone()),
+            device: a.device.clone(),
+            steps: a.steps,
+            epochs: None,
+            resume: a.resume,
+            weights: a.weights.clone(),
+            seed: None,
+            quiet: a.quiet,
+        };
+        eprintln!(
+            "repro ablation: training {} ({})",
+            cfg.run.name,
+            cfg_path.display()
+        );
+        let t = train::run(&args).map(Some).map_err(|e| format!("{e:#}"));
+        if let Err(e) = &t {
+            eprintln!("repro ablation: {} FAILED: {e}", cfg.run.name);
+        }
+        records.push(RunRecord {
+            variant: cfg.run.name.clone(),
+            run_dir,
+            train: t,
+        });
+    }
+    let device = a.device.clone().unwrap_or_else(|| "auto".into());
+    build_report(
+        &records,
+        a.data.as_deref(),
+        &a.out,
+        a.baselines,
+        a.every,
+        &device,
+    )
+}
+
+/// Runs `repro report`.
+pub fn report_cmd(a: &ReportArgs) -> Result<()> {
+    let mut records = Vec::new();
+    for r in &a.runs {
+        let cfg = TrainConfig::load(&RunDir::open(r)?.config())?;
+        records.push(RunRecord {
+            variant: cfg.run.name.clone(),
+            run_dir: r.clone(),
+            train: Ok(None),
+        });
+    }
+    build_report(
+        &records,
+        a.data.as_deref(),
+        &a.out,
+        a.baselines,
+        a.every,
+        &a.device,
+    )
+}
+
+struct Evaluated {
+    result: VariantResult,
+    poses: BTreeMap<String, PoseResult>,
+    cfg: Option<TrainConfig>,
+    step: u64,
+}
+
+fn evaluate_run(
+    rec: &RunRecord,
+    data: Option<&Path>,
+    every: usize,
+    device: tch::Device,
+) -> Evaluated {
+    let failed = |why: String| Evaluated {
+        result: VariantResult {
+            variant: rec.variant.clone(),
+            depth: Outcome::Failed(why.clone()),
+            pose: Outcome::Failed(why),
+        },
+        poses: BTreeMap::new(),
+        cfg: None,
+        step: 0,
+    };
+    if let Err(e) = &rec.train {
+        return failed(format!("training: {e}"));
+    }
+    let model = match Model::open(&rec.run_dir, device) {
+        Ok(m) => m,
+        Err(e) => return failed(format!("loading: {e:#}")),
+    };
+    let out = rec.run_dir.join("eval");
+    let depth = eval::depth_options(&model.cfg, data, "synthetic", 50.0, None, every)
+        .and_then(|o| eval::eval_depth(&model, &o, &out))
+        .map_err(|e| format!("depth evaluation: {e:#}"));
+    let data_root = data
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| PathBuf::from(&model.cfg.data.root));
+    let mut poses = BTreeMap::new();
+    let mut pose_err = None;
+    for s in &model.cfg.data.test_sequences {
+        match eval::eval_pose_sequence(&model, &data_root, s, &out.join("pose")) {
+            Ok(r) => {
+                poses.insert(s.clone(), r);
+            }
+            Err(e) => {
+                pose_err = Some(format!("pose evaluation of {s}: {e:#}"));
+                break;
+            }
+        }
+    }
+    if let Ok(d) = &depth {
+        let _ = write_atomic(
+            &out.join("depth_metrics.json"),
+            serde_json::to_string_pretty(d)
+                .unwrap_or_default()
+                .as_bytes(),
+        );
+    }
+    let _ = write_atomic(
+        &out.join("pose_metrics.json"),
+        serde_json::to_string_pretty(&poses)
+            .unwrap_or_default()
+            .as_bytes(),
+    );
+    let pose = match pose_err {
+        Some(e) => Outcome::Failed(e),
+        None => Outcome::Ok(poses.iter().map(|(k, v)| (k.clone(), v.ate)).collect()),
+    };
+    Evaluated {
+        result: VariantResult {
+            variant: rec.variant.clone(),
+            depth: match depth {
+                Ok(d) => Outcome::Ok(d),
+                Err(e) => Outcome::Failed(e),
+            },
+            pose,
+        },
+        poses,
+        step: model.step,
+        cfg: Some(model.cfg),
+    }
+}
+
+fn rgb_of(t: &Tensor) -> Result<Rgb> {
+    let t = t.detach().to_device(tch::Device::Cpu).clamp(0.0, 1.0);
+    let s = t.size();
+    let bytes: Vec<u8> =
+        Vec::<f32>::try_from(&(t.permute([1, 2, 0]).contiguous().view([-1]) * 255.0).round())?
+            .into_iter()
+            .map(|v| v as u8)
+            .collect();
+    Ok(Rgb {
+        width: s[2] as u32,
+        height: s[1] as u32,
+        data: bytes,
+    })
+}
+
+fn inverse_depth_rgb(depth: &[f32], w: u32, h: u32, hi: f32) -> Rgb {
+    let inv: Vec<f32> = depth
+        .iter()
+        .map(|d| if *d > 0.0 { 1.0 / d } else { 0.0 })
+        .collect();
+    plots::colour_map(&inv, w, h, 0.0, hi)
+}
+
+fn build_report(
+    records: &[RunRecord],
+    data: Option<&Path>,
+    out: &Path,
+    baselines: bool,
+    every: usize,
+    device: &str,
+) -> Result<()> {
+    let device = crate::device::parse_device(device)?;
+    std::fs::create_dir_all(out.join("plots"))
+        .with_context(|| format!("creating {}", out.join("plots").display()))?;
+    let mut evals = Vec::new();
+    for rec in records {
+        eprintln!("repro report: evaluating {}", rec.run_dir.display());
+        let mut e = evaluate_run(rec, data, every, device);
+        // Remember where the predictions are for the depth panel.
+        if let Some(c) = &mut e.cfg {
+            c.run.name = rec.run_dir.join("eval").to_string_lossy().into_owned();
+        }
+        evals.push(e);
+    }
+    let cfg0 = evals.iter().find_map(|e| e.cfg.clone());
+    let data_root = match (data, &cfg0) {
+        (Some(d), _) => d.to_path_buf(),
+        (None, Some(c)) => PathBuf::from(&c.data.root),
+        (None, None) => {
+            let cfg = TrainConfig::load(&RunDir::open(&records[0].run_dir)?.config());
+            PathBuf::from(cfg.map(|c| c.data.root).unwrap_or_default())
+        }
+    };
+    let base_cfg = match &cfg0 {
+        Some(c) => c.clone(),
+        None => TrainConfig::load(&RunDir::open(&records[0].run_dir)?.config())?,
+    };
+    let seqs = base_cfg.data.test_sequences.clone();
+    let mut extra = Vec::new();
+    let mut cv_poses: BTreeMap<String, PoseResult> = BTreeMap::new();
+    if baselines {
+        let o = DepthEvalOptions {
+            data: data_root.clone(),
+            sequences: seqs.clone(),
+            cap: 50.0,
+            crop: fogvo_metrics::depth::Crop::None,
+            every,
+        };
+        let depth = eval::eval_row_mean_depth(
+            &data_root,
+            &base_cfg.data.train_sequences,
+            &base_cfg.data.camera,
+            &o,
+        )
+        .map(Outcome::Ok)
+        .unwrap_or_else(|e| Outcome::Failed(format!("{e:#}")));
+        extra.push(VariantResult {
+            variant: "per-row-mean depth".into(),
+            depth,
+            pose: Outcome::NotApplicable,
+        });
+        let mut ates = BTreeMap::new();
+        let mut err = None;
+        for s in &seqs {
+            match eval::eval_constant_velocity(
+                &data_root,
+                &base_cfg.data.train_sequences,
+                &base_cfg.data.camera,
+                s,
+                &out.join("baselines").join("constant_velocity"),
+            ) {
+                Ok(r) => {
+                    ates.insert(s.clone(), r.ate);
+                    cv_poses.insert(s.clone(), r);
+                }
+                Err(e) => err = Some(format!("{e:#}")),
+            }
+        }
+        extra.push(VariantResult {
+            variant: "constant-velocity pose".into(),
+            depth: Outcome::NotApplicable,
+            pose: match err {
+                Some(e) => Outcome::Failed(e),
+                None => Outcome::Ok(ates),
+            },
+        });
+    }
+    // Plots: trajectories per test sequence (Fig. 5), depth panel (Fig. 3/4), training curves.
+    let mut plot_files = Vec::new();
+    for s in &seqs {
+        let gt = evals
+            .iter()
+            .find_map(|e| e.poses.get(s).map(|p| p.gt_positions.clone()))
+            .or_else(|| cv_poses.get(s).map(|p| p.gt_positions.clone()));
+        let Some(gt) = gt else { continue };
+        let mut preds: Vec<(String, Vec<[f64; 3]>)> = evals
+            .iter()
+            .filter_map(|e| {
+                e.poses
+                    .get(s)
+                    .map(|p| (report::label(&e.result.variant), p.positions.clone()))
+            })
+            .collect();
+        if let Some(cv) = cv_poses.get(s) {
+            preds.push(("constant velocity".into(), cv.positions.clone()));
+        }
+        let stem = out.join("plots").join(format!("trajectory_{s}"));
+        match plots::trajectory_plot(
+            &stem,
+            &format!("Sequence {s}: trajectories (one least-squares scale each) vs ground truth"),
+            &gt,
+            &preds,
+        ) {
+            Ok(()) => plot_files.push(format!("plots/trajectory_{s}.png")),
+            Err(e) => eprintln!("repro report: trajectory plot {s}: {e:#}"),
+        }
+    }
+    match depth_panel_from(
+        &evals,
+        &data_root,
+        &base_cfg,
+        &out.join("plots").join("depth_panel"),
+    ) {
+        Ok(true) => plot_files.push("plots/depth_panel.png".into()),
+        Ok(false) => {}
+        Err(e) => eprintln!("repro report: depth panel: {e:#}"),
+    }
+    let mut curve_series = Vec::new();
+    for rec in records {
+        if let Ok(log) = read_jsonl(&rec.run_dir.join("log.jsonl")) {
+            let pts: Vec<(f64, f64)> = log
+                .iter()
+                .filter_map(|v| {
+                    Some((
+                        v.get("step")?.as_f64()?,
+                        v.get("losses")?.get("photometric_fwd")?.as_f64()?,
+                    ))
+                })
+                .collect();
+            if !pts.is_empty() {
+                curve_series.push(Series {
+                    name: report::label(&rec.variant),
+                    points: pts,
+                });
+            }
+            let stem = out
+                .join("plots")
+                .join(format!("training_curves_{}", rec.variant));
+            if plots::training_curves(
+                &stem,
+                &format!("{}: training losses", report::label(&rec.variant)),
+                &log,
+                &train::CURVE_TERMS,
+            )
+            .is_ok()
+            {
+                plot_files.push(format!("plots/training_curves_{}.png", rec.variant));
+            }
+        }
+    }
+    if !curve_series.is_empty() {
+        let stem = out.join("plots").join("photometric_forward");
+        if plots::line_plot(
+            &stem,
+            "Forward-half photometric loss (Eq. 5) during training",
+            "step",
+            "L_p",
+            &curve_series,
+            false,
+            true,
+        )
+        .is_ok()
+        {
+            plot_files.push("plots/photometric_forward.png".into());
+        }
+    }
+
+    let mut context = String::new();
+    let _ = write!(
+        context,
+        "Data: `{}` (test sequences {}), input {}x{}, snippets of {} frames, batch {}. Depth: cap 50 m, median scaling, no crop (synthetic ground truth is dense). Pose: SfMLearner 5-frame snippet ATE (m).",
+        data_root.display(),
+        seqs.join(", "),
+        base_cfg.data.height,
+        base_cfg.data.width,
+        base_cfg.data.snippet_length,
+        base_cfg.data.batch_size
+    );
+    let inputs = TableInputs {
+        context: context.clone(),
+        cap: 50.0,
+        sequences: seqs.clone(),
+        results: evals.iter().map(|e| e.result.clone()).collect(),
+        extra,
+    };
+    report::write_tables(out, &inputs)?;
+
+    // report.md
+    let mut md = String::new();
+    let _ = writeln!(md, "# fogvo report\n");
+    let _ = writeln!(md, "{context}\n");
+    let _ = writeln!(
+        md,
+        "## Runs\n\n| variant | run folder | steps | train wall time (s) | frames/s | initialisation |\n|---|---|---|---|---|---|"
+    );
+    for (rec, e) in records.iter().zip(&evals) {
+        let (secs, fps) = match &rec.train {
+            Ok(Some(t)) => (
+                format!("{:.0}", t.seconds),
+                format!("{:.1}", t.frames_per_second),
+            ),
+            // An existing run: the wall time of its last training invocation, from its log.
+            Ok(None) => {
+                let secs = read_jsonl(&rec.run_dir.join("log.jsonl"))
+                    .ok()
+                    .and_then(|l| {
+                        l.iter()
+                            .rev()
+                            .find(|v| v.get("event").and_then(|e| e.as_str()) == Some("end"))
+                            .and_then(|v| v.get("seconds").and_then(|x| x.as_f64()))
+                    });
+                let frames = e
+                    .cfg
+                    .as_ref()
+                    .map(|c| (c.data.batch_size * c.data.snippet_length) as f64);
+                match (secs, frames) {
+                    (Some(t), Some(f)) if t > 0.0 => {
+                        (format!("{t:.0}"), format!("{:.1}", f * e.step as f64 / t))
+                    }
+                    _ => ("-".into(), "-".into()),
+                }
+            }
+            Err(_) => ("failed".into(), "-".into()),
+        };
+        let init = read_jsonl(&rec.run_dir.join("log.jsonl"))
+            .ok()
+            .and_then(|l| l.iter().find(|v| v.get("init").is_some()).cloned())
+            .and_then(|v| v.get("init").cloned())
+            .map(|v| {
+                v.as_array()
+                    .map(|a| {
+                        a.iter()
+                            .filter_map(|p| {
+                                Some(format!("{}: {}", p.get(0)?.as_str()?, p.get(1)?.as_str()?))
+                            })
+                            .collect::<Vec<_>>()
+                            .join("; ")
+                    })
+                    .unwrap_or_default()
+            })
+            .unwrap_or_default();
+        let _ = writeln!(
+            md,
+            "| {} | `{}` | {} | {secs} | {fps} | {init} |",
+            report::label(&rec.variant),
+            rec.run_dir.display(),
+            e.step
+        );
+    }
+    md.push('\n');
+    if let Some(c) = &cfg0 {
+        let _ = writeln!(
+            md,
+            "Nets: depth ResNet-{} (width {}), pose ResNet-{} + BiLSTM {}x{}, discriminator width {}; Adam lr {}.\n",
+            c.model.depth_layers,
+            c.model.encoder_width,
+            c.model.pose_layers,
+            c.model.lstm_layers,
+            c.model.lstm_hidden,
+            c.model.disc_width,
+            c.optim.lr
+        );
+    }
+    let tables = std::fs::read_to_string(out.join("tables.md")).unwrap_or_default();
+    md.push_str(&tables.replacen("# Tables 1-4 (measured here)", "## Tables", 1));
+    if baselines {
+        let _ = writeln!(md, "\n## Trivial baselines\n");
+        let _ = writeln!(
+            md,
+            "- *per-row-mean depth*: every test image is predicted as the mean ground-truth depth of each image row over the training frames (a road-scene prior that ignores the image)."
+        );
+        let _ = writeln!(
+            md,
+            "- *constant-velocity pose*: every frame-to-frame motion is the mean ground-truth motion of the training sequences (\"mean odometry\")."
+        );
+        let _ = writeln!(
+            md,
+            "\nBoth are scored with the same code and the same frames as the model. A model that learned something beats them; one that does not, does not.\n"
+        );
+    }
+    if !plot_files.is_empty() {
+        let _ = writeln!(md, "## Plots\n");
+        for p in &plot_files {
+            let _ = writeln!(md, "![{p}]({p})\n");
+        }
+    }
+    let _ = writeln!(
+        md,
+        "Trajectories: each prediction is multiplied by one least-squares scale onto the ground truth (monocular trajectories have no metric scale), with no rotation or translation alignment; the ATE numbers align each 5-frame snippet separately.\n"
+    );
+    write_atomic(&out.join("report.md"), md.as_bytes())?;
+    eprintln!(
+        "repro report: wrote {}/report.md, tables.md, tables.json",
+        out.display()
+    );
+    print!("{tables}");
+    Ok(())
+}
+
+/// Depth panel from the evaluated runs; returns whether one was written.
+fn depth_panel_from(
+    evals: &[Evaluated],
+    data: &Path,
+    cfg: &TrainConfig,
+    stem: &Path,
+) -> Result<bool> {
+    let seq_name = cfg
+        .data
+        .test_sequences
+        .first()
+        .context("no test sequence")?;
+    let seq = eval::seq::SequenceFiles::open(data, seq_name, &cfg.data.camera)?;
+    let idx = seq.images.len() / 2;
+    let (h, w) = (cfg.data.height, cfg.data.width);
+    let name = seq.images[idx]
+        .file_name()
+        .context("frame name")?
+        .to_owned();
+    let img = eval::seq::load_image(&seq.images[idx], h, w)?;
+    let mut rows = vec![(
+        format!("input (sequence {seq_name}, frame {idx})"),
+        rgb_of(&img)?,
+    )];
+    let to_view = |d: &fogvo_metrics::depth::DepthMap, bilinear: bool| -> Result<Vec<f32>> {
+        let t = Tensor::from_slice(d.data()).view([1, 1, d.height() as i64, d.width() as i64]);
+        let t = if bilinear {
+            t.upsample_bilinear2d([h as i64, w as i64], false, None, None)
+        } else {
+            t.upsample_nearest2d([h as i64, w as i64], None, None)
+        };
+        Ok(Vec::<f32>::try_from(&t.contiguous().view([-1]))?)
+    };
+    let median = |v: &[f32]| -> f32 {
+        let mut s: Vec<f32> = v
+            .iter()
+            .copied()
+            .filter(|d| *d > 0.0 && d.is_finite())
+            .collect();
+        s.sort_by(f32::total_cmp);
+        s.get(s.len() / 2).copied().unwrap_or(1.0)
+    };
+    let mut gt_median = None;
+    // Colour range: 0 .. the 95th percentile of the ground truth's inverse depth.
+    let mut near = 2.0f32;
+    if let Some(dir) = &seq.depth_dir {
+        let gt = to_view(
+            &fogvo_metrics::depth::read_depth_png(&dir.join(&name))?,
+            false,
+        )?;
+        gt_median = Some(median(&gt));
+        let mut d: Vec<f32> = gt
+            .iter()
+            .copied()
+            .filter(|d| *d > 0.0 && d.is_finite())
+            .collect();
+        d.sort_by(f32::total_cmp);
+        if let Some(v) = d.get(d.len() / 20) {
+            near = v.max(0.1);
+        }
+        rows.push((
+            "ground truth (inverse depth; black = no value)".into(),
+            inverse_depth_rgb(&gt, w as u32, h as u32, 1.0 / near),
+        ));
+    }
+    let mut any = false;
+    for e in evals {
+        let Some(c) = &e.cfg else { continue };
+        let p = PathBuf::from(&c.run.name)
+            .join("depth")
+            .join(seq_name)
+            .join(&name);
+        let Ok(pred) = fogvo_metrics::depth::read_depth_png(&p) else {
+            continue;
+        };
+        let mut v = to_view(&pred, true)?;
+        // Depth is scale-free: show it median-scaled to the ground truth, as it is evaluated.
+        if let Some(gm) = gt_median {
+            let s = gm / median(&v);
+            v.iter_mut().for_each(|d| *d *= s);
+        }
+        rows.push((
+            format!("{} (median-scaled)", report::label(&e.result.variant)),
+            inverse_depth_rgb(&v, w as u32, h as u32, 1.0 / near),
+        ));
+        any = true;
+    }
+    if !any && gt_median.is_none() {
+        return Ok(false);
+    }
+    plots::image_panels(
+        stem,
+        "Depth maps side by side (cf. the paper's Fig. 3 and 4)",
+        &rows,
+    )?;
+    Ok(true)
+}

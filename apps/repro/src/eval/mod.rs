@@ -1,0 +1,775 @@
+//! `repro eval depth|pose` and `repro infer`: the forward half of a trained run (depth network and
+//! pose network only; no backward half, no discriminator), predictions written to files and scored
+//! with fogvo-metrics (the same code as `fogvo-eval eval-depth` / `eval-snippets` / `eval-traj`).
+//! Also the two trivial baselines of the demo report: per-row-mean depth and constant-velocity pose.
+
+pub mod seq;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use nalgebra::{Matrix4, Quaternion, UnitQuaternion, Vector3};
+use tch::{Device, Kind, Tensor};
+
+use fogvo_metrics::depth::{
+    Crop, DepthEvalConfig, DepthMap, depth_errors, mean_depth_errors, read_depth_png,
+    write_depth_png,
+};
+use fogvo_metrics::odometry::{Alignment, evaluate_trajectory};
+use fogvo_metrics::poses::{
+    Trajectory, TumPose, read_kitti_poses, read_times, write_kitti_poses, write_tum,
+};
+use fogvo_metrics::snippets::{
+    Snippet, sfmlearner_gt_snippets, snippet_ate, summarize_ate, write_snippets,
+};
+use fogvo_warp::{MAX_DEPTH, MIN_DEPTH, cpu as wcpu, disp_to_depth};
+
+use crate::report::{AteScore, DepthScores};
+use crate::train::checkpoint;
+use crate::train::config::TrainConfig;
+use crate::train::model::InferenceNets;
+use crate::train::rundir::{RunDir, write_atomic};
+use seq::{SequenceFiles, load_image, save_png};
+
+/// Snippet length of the ATE protocol (SfMLearner: 5 frames).
+pub const SNIPPET_LENGTH: usize = 5;
+/// Windows per pose-net forward during evaluation.
+const POSE_CHUNK: usize = 8;
+/// Frames per depth-net forward during evaluation.
+const DEPTH_CHUNK: usize = 8;
+
+/// A trained model's forward half.
+pub struct Model {
+    /// The run's config.
+    pub cfg: TrainConfig,
+    /// Depth + pose nets with the checkpoint loaded.
+    pub nets: InferenceNets,
+    /// Device.
+    pub device: Device,
+    /// Step of the loaded checkpoint.
+    pub step: u64,
+}
+
+impl Model {
+    /// Opens the latest checkpoint of `run`.
+    pub fn open(run: &Path, device: Device) -> Result<Self> {
+        let rd = RunDir::open(run)?;
+        let cfg = TrainConfig::load(&rd.config())?;
+        let (dir, state) = checkpoint::latest(&rd.checkpoints())?
+            .with_context(|| format!("{} has no checkpoint yet", rd.checkpoints().display()))?;
+        let mut nets = InferenceNets::new(&cfg, device)?;
+        nets.load_checkpoint(&dir)?;
+        Ok(Self {
+            cfg,
+            nets,
+            device,
+            step: state.step,
+        })
+    }
+
+    /// Training input size (height, width).
+    pub fn size(&self) -> (usize, usize) {
+        (self.cfg.data.height, self.cfg.data.width)
+    }
+
+    /// Depth in metres (N, 1, H, W) of frames (N, 3, H, W) at the training size.
+    pub fn depth(&self, frames: &Tensor) -> Result<Tensor> {
+        tch::no_grad(|| {
+            let mut out = Vec::new();
+            let n = frames.size()[0];
+            let mut i = 0;
+            while i < n {
+                let len = (DEPTH_CHUNK as i64).min(n - i);
+                let x = frames.narrow(0, i, len).to_device(self.device);
+                let disp = self.nets.depth.disparities(&x)?;
+                out.push(disp_to_depth(&disp[0], MIN_DEPTH, MAX_DEPTH)?.to_device(Device::Cpu));
+                i += len;
+            }
+            Ok(Tensor::cat(&out, 0))
+        })
+    }
+
+    /// Relative motions `T_{i+1<-i}` (maps points of frame i to frame i+1) of windows of
+    /// `length` frames starting at each of `starts`, from `frames` (N, 3, H, W).
+    fn window_motions(
+        &self,
+        frames: &Tensor,
+        starts: &[usize],
+        length: usize,
+    ) -> Result<Vec<Vec<Matrix4<f64>>>> {
+        tch::no_grad(|| {
+            let mut out = Vec::with_capacity(starts.len());
+            for chunk in starts.chunks(POSE_CHUNK) {
+                let snippets: Vec<Tensor> = chunk
+                    .iter()
+                    .map(|&s| frames.narrow(0, s as i64, length as i64))
+                    .collect();
+                let x = Tensor::stack(&snippets, 0).to_device(self.device);
+                let poses = self
+                    .nets
+                    .pose
+                    .forward_t(&x, false)?
+                    .poses
+                    .to_device(Device::Cpu)
+                    .to_kind(Kind::Double);
+                let v: Vec<f64> = Vec::<f64>::try_from(&poses.contiguous().view([-1]))?;
+                for w in 0..chunk.len() {
+                    let mut ms = Vec::with_capacity(length - 1);
+                    for p in 0..length - 1 {
+                        let o = (w * (length - 1) + p) * 6;
+                        let pv = [v[o], v[o + 1], v[o + 2], v[o + 3], v[o + 4], v[o + 5]];
+                        ms.push(wcpu::pose_vec_to_matrix(&pv));
+                    }
+                    out.push(ms);
+                }
+            }
+            Ok(out)
+        })
+    }
+}
+
+/// Camera-to-first-frame poses from relative motions `T_{i+1<-i}`: `P_0 = I`, `P_{i+1} = P_i T^-1`.
+pub fn integrate(motions: &[Matrix4<f64>]) -> Vec<Matrix4<f64>> {
+    let mut poses = vec![Matrix4::identity()];
+    for m in motions {
+        let last = *poses.last().unwrap_or(&Matrix4::identity());
+        poses.push(last * wcpu::invert(m));
+    }
+    poses
+}
+
+/// The relative motion `T_{i+1<-i} = P_{i+1}^-1 P_i` of camera-to-world poses.
+pub fn relative_motions(poses: &[Matrix4<f64>]) -> Vec<Matrix4<f64>> {
+    poses
+        .windows(2)
+        .map(|w| wcpu::invert(&w[1]) * w[0])
+        .collect()
+}
+
+fn tum_of(poses: &[Matrix4<f64>], times: &[f64]) -> Vec<TumPose> {
+    poses
+        .iter()
+        .zip(times)
+        .enumerate()
+        .map(|(i, (p, &t))| {
+            let r = p.fixed_view::<3, 3>(0, 0).into_owned();
+            let q = UnitQuaternion::from_matrix(&r);
+            TumPose {
+                time: t,
+                translation: Vector3::new(p[(0, 3)], p[(1, 3)], p[(2, 3)]),
+                rotation: Quaternion::new(q.w, q.i, q.j, q.k),
+                line: i + 1,
+            }
+        })
+        .collect()
+}
+
+/// Loads every frame of a sequence at the training size: (N, 3, H, W).
+pub fn load_frames(
+    seq: &SequenceFiles,
+    height: usize,
+    width: usize,
+    every: usize,
+) -> Result<(Vec<usize>, Tensor)> {
+    let idx: Vec<usize> = (0..seq.images.len()).step_by(every.max(1)).collect();
+    let frames: Vec<Tensor> = idx
+        .iter()
+        .map(|&i| load_image(&seq.images[i], height, width))
+        .collect::<Result<_>>()?;
+    Ok((idx, Tensor::stack(&frames, 0)))
+}
+
+fn resize_depth(depth: &Tensor, width: usize, height: usize) -> Result<DepthMap> {
+    let d = depth.view([1, 1, depth.size()[1], depth.size()[2]]);
+    let d = if d.size()[2] as usize != height || d.size()[3] as usize != width {
+        d.upsample_bilinear2d([height as i64, width as i64], false, None, None)
+    } else {
+        d
+    };
+    let v: Vec<f32> = Vec::<f32>::try_from(&d.contiguous().view([-1]))?;
+    Ok(DepthMap::new(width, height, v)?)
+}
+
+/// Options of depth evaluation.
+#[derive(Debug, Clone)]
+pub struct DepthEvalOptions {
+    /// Data root (KITTI odometry layout with `depth/` folders).
+    pub data: PathBuf,
+    /// Sequences to evaluate.
+    pub sequences: Vec<String>,
+    /// Depth cap (m).
+    pub cap: f64,
+    /// Crop.
+    pub crop: Crop,
+    /// Use every n-th frame.
+    pub every: usize,
+}
+
+fn depth_config(o: &DepthEvalOptions) -> DepthEvalConfig {
+    DepthEvalConfig {
+        cap_m: o.cap,
+        crop: o.crop,
+        median_scaling: true,
+    }
+}
+
+/// Predicts depth for the test frames, writes `out/depth/XX/NNNNNN.png` (KITTI 16-bit) and returns
+/// the seven metrics averaged over all evaluated images.
+pub fn eval_depth(model: &Model, o: &DepthEvalOptions, out: &Path) -> Result<DepthScores> {
+    let (h, w) = model.size();
+    let cfg = depth_config(o);
+    let mut per_image = Vec::new();
+    for name in &o.sequences {
+        let seq = SequenceFiles::open(&o.data, name, &model.cfg.data.camera)?;
+        let gt_dir = seq.depth_dir.clone().with_context(|| {
+            format!(
+                "sequence {name} of {} has no depth/ folder of ground-truth depth PNGs",
+                o.data.display()
+            )
+        })?;
+        let (idx, frames) = load_frames(&seq, h, w, o.every)?;
+        let depth = model.depth(&frames)?;
+        for (j, &i) in idx.iter().enumerate() {
+            let stem = seq.images[i].file_name().context("frame name")?.to_owned();
+            let gt_path = gt_dir.join(&stem);
+            let gt = read_depth_png(&gt_path)?;
+            let pred = resize_depth(&depth.get(j as i64), gt.width(), gt.height())?;
+            let dir = out.join("depth").join(name);
+            std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+            write_depth_png(&dir.join(&stem), &pred)?;
+            per_image.push(depth_errors(&gt, &pred, &cfg, &gt_path)?);
+        }
+    }
+    let s = mean_depth_errors(&per_image)?;
+    Ok(scores(&s.errors, s.count))
+}
+
+fn scores(e: &fogvo_metrics::depth::DepthErrors, count: usize) -> DepthScores {
+    DepthScores {
+        abs_rel: e.abs_rel,
+        sq_rel: e.sq_rel,
+        rmse: e.rmse,
+        rmse_log: e.rmse_log,
+        a1: e.a1,
+        a2: e.a2,
+        a3: e.a3,
+        count,
+    }
+}
+
+/// The per-row-mean depth baseline: for each image row, the mean ground-truth depth of that row
+/// over the training frames (every `every`-th), predicted for every test image; scored like a model.
+pub fn eval_row_mean_depth(
+    data: &Path,
+    train: &[String],
+    camera: &str,
+    o: &DepthEvalOptions,
+) -> Result<DepthScores> {
+    let mut sums: Vec<f64> = Vec::new();
+    let mut counts: Vec<f64> = Vec::new();
+    let mut size = None;
+    for name in train {
+        let seq = SequenceFiles::open(data, name, camera)?;
+        let Some(dir) = seq.depth_dir.clone() else {
+            continue;
+        };
+        for img in seq.images.iter().step_by(o.every.max(1) * 2) {
+            let gt = read_depth_png(&dir.join(img.file_name().context("frame name")?))?;
+            if size.is_none() {
+                size = Some((gt.width(), gt.height()));
+                sums = vec![0.0; gt.height()];
+                counts = vec![0.0; gt.height()];
+            }
+            if Some((gt.width(), gt.height())) != size {
+                continue;
+            }
+            for v in 0..gt.height() {
+                for u in 0..gt.width() {
+                    let d = gt.data()[v * gt.width() + u] as f64;
+                    if d > 1e-3 && d < o.cap {
+                        sums[v] += d;
+                        counts[v] += 1.0;
+                    }
+                }
+            }
+        }
+    }
+    let (gw, gh) = size.context("no training ground-truth depth to build the per-row mean from")?;
+    let total: f64 = sums.iter().sum::<f64>() / counts.iter().sum::<f64>().max(1.0);
+    let rows: Vec<f32> = sums
+        .iter()
+        .zip(&counts)
+        .map(|(s, c)| {
+            if *c > 0.0 {
+                (s / c) as f32
+            } else {
+                total as f32
+            }
+        })
+        .collect();
+    let cfg = depth_config(o);
+    let mut per_image = Vec::new();
+    for name in &o.sequences {
+        let seq = SequenceFiles::open(data, name, camera)?;
+        let dir = seq
+            .depth_dir
+            .clone()
+            .with_context(|| format!("sequence {name} has no depth/ folder"))?;
+        for img in seq.images.iter().step_by(o.every.max(1)) {
+            let gt_path = dir.join(img.file_name().context("frame name")?);
+            let gt = read_depth_png(&gt_path)?;
+            if (gt.width(), gt.height()) != (gw, gh) {
+                bail!(
+                    "{}: size differs from the training depth maps",
+                    gt_path.display()
+                );
+            }
+            let data: Vec<f32> = (0..gh)
+                .flat_map(|v| std::iter::repeat_n(rows[v], gw))
+                .collect();
+            let pred = DepthMap::new(gw, gh, data)?;
+            per_image.push(depth_errors(&gt, &pred, &cfg, &gt_path)?);
+        }
+    }
+    let s = mean_depth_errors(&per_image)?;
+    Ok(scores(&s.errors, s.count))
+}
+
+/// What pose evaluation produced for one sequence.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct PoseResult {
+    /// Snippet ATE (SfMLearner), 5-frame snippets.
+    pub ate: AteScore,
+    /// Full-trajectory metrics (7-DoF alignment) when the sequence has GT poses.
+    pub trajectory: Option<fogvo_metrics::odometry::TrajectoryMetrics>,
+    /// Predicted camera positions (first frame = origin), for plots.
+    #[serde(skip)]
+    pub positions: Vec<[f64; 3]>,
+    /// Ground-truth positions relative to frame 0, for plots.
+    #[serde(skip)]
+    pub gt_positions: Vec<[f64; 3]>,
+}
+
+fn positions(poses: &[Matrix4<f64>]) -> Vec<[f64; 3]> {
+    poses
+        .iter()
+        .map(|p| [p[(0, 3)], p[(1, 3)], p[(2, 3)]])
+        .collect()
+}
+
+fn rebase(poses: &[Matrix4<f64>]) -> Vec<Matrix4<f64>> {
+    let inv0 = poses
+        .first()
+        .map(wcpu::invert)
+        .unwrap_or_else(Matrix4::identity);
+    poses.iter().map(|p| inv0 * p).collect()
+}
+
+/// Scores predicted snippets (`first frame -> 5 relative poses`) and a full trajectory against a
+/// sequence's ground truth, writing the SfMLearner snippet files, KITTI and TUM trajectories.
+fn score_pose(
+    seq: &SequenceFiles,
+    pred_snippets: &[(usize, Vec<Matrix4<f64>>)],
+    trajectory: &[Matrix4<f64>],
+    out: &Path,
+) -> Result<PoseResult> {
+    let gt_path = seq
+        .poses
+        .clone()
+        .with_context(|| format!("sequence {} has no ground-truth poses", seq.name))?;
+    let times_path = seq
+        .times
+        .clone()
+        .with_context(|| format!("sequence {} has no times.txt", seq.name))?;
+    let gt = read_kitti_poses(&gt_path)?;
+    let times = read_times(&times_path)?;
+    let gt_snippets = sfmlearner_gt_snippets(&gt, &times, &times_path, SNIPPET_LENGTH)?;
+    let dir = out.join(&seq.name);
+    write_snippets(&dir.join("gt_snippets"), &gt_snippets)?;
+    let pred: Vec<Snippet> = pred_snippets
+        .iter()
+        .map(|(first, poses)| Snippet {
+            first_frame: *first,
+            poses: tum_of(poses, &times[*first..*first + poses.len()]),
+        })
+        .collect();
+    write_snippets(&dir.join("pred_snippets"), &pred)?;
+    let mut ates = Vec::new();
+    for p in &pred {
+        let g = gt_snippets
+            .iter()
+            .find(|g| g.first_frame == p.first_frame)
+            .context("snippet without ground truth")?;
+        ates.push(snippet_ate(
+            &g.poses,
+            &p.poses,
+            &dir.join("pred_snippets").join(p.file_name()),
+        )?);
+    }
+    let summary = summarize_ate(&ates)?;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    write_kitti_poses(&out.join(format!("{}.txt", seq.name)), trajectory)?;
+    write_tum(
+        &out.join(format!("{}_tum.txt", seq.name)),
+        &tum_of(trajectory, &times),
+    )?;
+    let pred_traj = Trajectory::from_poses(out.join(format!("{}.txt", seq.name)), trajectory);
+    let traj_metrics = evaluate_trajectory(&gt, &pred_traj, Alignment::SevenDof)
+        .ok()
+        .map(|e| e.metrics);
+    let gt_rel = rebase(&gt.poses());
+    Ok(PoseResult {
+        ate: AteScore {
+            mean: summary.mean,
+            std: summary.std,
+            count: summary.count,
+        },
+        trajectory: traj_metrics,
+        positions: positions(trajectory),
+        gt_positions: positions(&gt_rel),
+    })
+}
+
+/// Pose evaluation of a model on one sequence: 5-frame snippets at every start (the pose net run on
+/// each 5-frame window) and a full trajectory chained from windows.
+pub fn eval_pose_sequence(
+    model: &Model,
+    data: &Path,
+    name: &str,
+    out: &Path,
+) -> Result<PoseResult> {
+    let (h, w) = model.size();
+    let seq = SequenceFiles::open(data, name, &model.cfg.data.camera)?;
+    let (_, frames) = load_frames(&seq, h, w, 1)?;
+    let n = frames.size()[0] as usize;
+    if n < SNIPPET_LENGTH {
+        bail!("sequence {name} has {n} frames, fewer than {SNIPPET_LENGTH}");
+    }
+    let starts: Vec<usize> = (0..=n - SNIPPET_LENGTH).collect();
+    let motions = model.window_motions(&frames, &starts, SNIPPET_LENGTH)?;
+    let snippets: Vec<(usize, Vec<Matrix4<f64>>)> = starts
+        .iter()
+        .zip(&motions)
+        .map(|(&s, m)| (s, integrate(m)))
+        .collect();
+    // Full trajectory: pair j from the window starting at min(j - j % 4, n - 5).
+    let step = SNIPPET_LENGTH - 1;
+    let pair_motion: Vec<Matrix4<f64>> = (0..n - 1)
+        .map(|j| {
+            let s = (j - j % step).min(n - SNIPPET_LENGTH);
+            motions[s][j - s]
+        })
+        .collect();
+    score_pose(&seq, &snippets, &integrate(&pair_motion), out)
+}
+
+/// The constant-velocity ("mean odometry") baseline: the mean ground-truth frame-to-frame motion of
+/// the training sequences (mean 6-vector), applied at every frame of the test sequence.
+pub fn eval_constant_velocity(
+    data: &Path,
+    train: &[String],
+    camera: &str,
+    name: &str,
+    out: &Path,
+) -> Result<PoseResult> {
+    let mut sum = [0.0f64; 6];
+    let mut count = 0.0;
+    for t in train {
+        let seq = SequenceFiles::open(data, t, camera)?;
+        let Some(p) = &seq.poses else { continue };
+        for m in relative_motions(&read_kitti_poses(p)?.poses()) {
+            let v = wcpu::matrix_to_pose_vec(&m);
+            for k in 0..6 {
+                sum[k] += v[k];
+            }
+            count += 1.0;
+        }
+    }
+    if count == 0.0 {
+        bail!("no training poses to build the constant-velocity baseline from");
+    }
+    let mean: [f64; 6] = std::array::from_fn(|k| sum[k] / count);
+    let m = wcpu::pose_vec_to_matrix(&mean);
+    let seq = SequenceFiles::open(data, name, camera)?;
+    let n = seq.images.len();
+    if n < SNIPPET_LENGTH {
+        bail!("sequence {name} has {n} frames, fewer than {SNIPPET_LENGTH}");
+    }
+    let snippet = integrate(&vec![m; SNIPPET_LENGTH - 1]);
+    let snippets: Vec<(usize, Vec<Matrix4<f64>>)> = (0..=n - SNIPPET_LENGTH)
+        .map(|s| (s, snippet.clone()))
+        .collect();
+    score_pose(&seq, &snippets, &integrate(&vec![m; n - 1]), out)
+}
+
+/// `repro eval depth` arguments.
+#[derive(clap::Args, Debug)]
+pub struct EvalDepthArgs {
+    /// Run directory (config.toml + checkpoints/).
+    #[arg(long)]
+    pub run: PathBuf,
+    /// Data root (default: the run config's data.root).
+    #[arg(long)]
+    pub data: Option<PathBuf>,
+    /// Which frames: `synthetic` / `odom-test` = the config's test sequences with depth/ ground truth.
+    #[arg(long, default_value = "synthetic")]
+    pub split: String,
+    /// Depth cap in metres.
+    #[arg(long, default_value_t = 50.0)]
+    pub cap: f64,
+    /// Evaluation crop (default: none for synthetic, garg for odom-test).
+    #[arg(long)]
+    pub crop: Option<String>,
+    /// Use every n-th frame.
+    #[arg(long, default_value_t = 1)]
+    pub every: usize,
+    /// Device.
+    #[arg(long, default_value = "auto")]
+    pub device: String,
+    /// Output folder (default RUN/eval).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// `repro eval pose` arguments.
+#[derive(clap::Args, Debug)]
+pub struct EvalPoseArgs {
+    /// Run directory.
+    #[arg(long)]
+    pub run: PathBuf,
+    /// Data root (default: the run config's data.root).
+    #[arg(long)]
+    pub data: Option<PathBuf>,
+    /// Comma-separated sequences (default: the config's test sequences).
+    #[arg(long)]
+    pub sequences: Option<String>,
+    /// Device.
+    #[arg(long, default_value = "auto")]
+    pub device: String,
+    /// Output folder (default RUN/eval).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// `repro eval` subcommands.
+#[derive(clap::Subcommand, Debug)]
+pub enum EvalCommand {
+    /// Depth metrics (Table 1/2) of a run's depth network.
+    Depth(EvalDepthArgs),
+    /// Snippet ATE (Table 3/4) and full-trajectory metrics of a run's pose network.
+    Pose(EvalPoseArgs),
+}
+
+fn parse_crop(s: &str) -> Result<Crop> {
+    Ok(match s {
+        "garg" => Crop::Garg,
+        "eigen" => Crop::Eigen,
+        "none" => Crop::None,
+        other => bail!("--crop {other}: expected garg, eigen or none"),
+    })
+}
+
+/// Depth options from arguments and the run config.
+pub fn depth_options(
+    cfg: &TrainConfig,
+    data: Option<&Path>,
+    split: &str,
+    cap: f64,
+    crop: Option<&str>,
+    every: usize,
+) -> Result<DepthEvalOptions> {
+    let crop = match (crop, split) {
+        (Some(c), _) => parse_crop(c)?,
+        (None, "synthetic") => Crop::None,
+        (None, "odom-test") => Crop::Garg,
+        (None, "eigen") => bail!(
+            "--split eigen (KITTI raw Eigen split with velodyne ground truth) is not supported by repro eval; \
+             write ground-truth depth PNGs and use fogvo-eval eval-depth"
+        ),
+        (None, other) => bail!("--split {other}: expected synthetic or odom-test"),
+    };
+    Ok(DepthEvalOptions {
+        data: data
+            .map(Path::to_path_buf)
+            .unwrap_or_else(|| PathBuf::from(&cfg.data.root)),
+        sequences: cfg.data.test_sequences.clone(),
+        cap,
+        crop,
+        every,
+    })
+}
+
+/// Runs `repro eval ...`.
+pub fn run(cmd: &EvalCommand) -> Result<()> {
+    match cmd {
+        EvalCommand::Depth(a) => {
+            let model = Model::open(&a.run, crate::device::parse_device(&a.device)?)?;
+            let o = depth_options(
+                &model.cfg,
+                a.data.as_deref(),
+                &a.split,
+                a.cap,
+                a.crop.as_deref(),
+                a.every,
+            )?;
+            let out = a.out.clone().unwrap_or_else(|| a.run.join("eval"));
+            let s = eval_depth(&model, &o, &out)?;
+            write_atomic(
+                &out.join("depth_metrics.json"),
+                serde_json::to_string_pretty(&s)?.as_bytes(),
+            )?;
+            println!("{}", serde_json::to_string_pretty(&s)?);
+        }
+        EvalCommand::Pose(a) => {
+            let model = Model::open(&a.run, crate::device::parse_device(&a.device)?)?;
+            let data = a
+                .data
+                .clone()
+                .unwrap_or_else(|| PathBuf::from(&model.cfg.data.root));
+            let seqs: Vec<String> = match &a.sequences {
+                Some(s) => s
+                    .split(',')
+                    .map(|x| x.trim().to_string())
+                    .filter(|x| !x.is_empty())
+                    .collect(),
+                None => model.cfg.data.test_sequences.clone(),
+            };
+            let out = a.out.clone().unwrap_or_else(|| a.run.join("eval"));
+            let mut all = BTreeMap::new();
+            for s in &seqs {
+                let r = eval_pose_sequence(&model, &data, s, &out.join("pose"))?;
+                crate::plots::trajectory_plot(
+                    &out.join("plots").join(format!("trajectory_{s}")),
+                    &format!("sequence {s}: predicted (one least-squares scale) vs ground truth"),
+                    &r.gt_positions,
+                    &[(model.cfg.run.name.clone(), r.positions.clone())],
+                )?;
+                all.insert(s.clone(), r);
+            }
+            write_atomic(
+                &out.join("pose_metrics.json"),
+                serde_json::to_string_pretty(&all)?.as_bytes(),
+            )?;
+            println!("{}", serde_json::to_string_pretty(&all)?);
+        }
+    }
+    Ok(())
+}
+
+/// `repro infer` arguments.
+#[derive(clap::Args, Debug)]
+pub struct InferArgs {
+    /// Run directory.
+    #[arg(long)]
+    pub run: PathBuf,
+    /// Folder of frames (PNG or JPEG, sorted by name = time order).
+    #[arg(long)]
+    pub images: PathBuf,
+    /// Output folder: depth/ (KITTI 16-bit PNG), depth_color/, trajectory.txt (KITTI), trajectory_tum.txt.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Device.
+    #[arg(long, default_value = "auto")]
+    pub device: String,
+}
+
+/// Runs `repro infer`.
+pub fn infer(a: &InferArgs) -> Result<()> {
+    let model = Model::open(&a.run, crate::device::parse_device(&a.device)?)?;
+    let (h, w) = model.size();
+    let mut files = seq::list_files(&a.images, "png")?;
+    files.extend(seq::list_files(&a.images, "jpg")?);
+    files.sort();
+    if files.is_empty() {
+        bail!("{}: no PNG or JPEG frames", a.images.display());
+    }
+    let mut frames = Vec::new();
+    let mut native = Vec::new();
+    for f in &files {
+        let (fw, fh) =
+            image::image_dimensions(f).with_context(|| format!("reading {}", f.display()))?;
+        native.push((fw as usize, fh as usize));
+        frames.push(load_image(f, h, w)?);
+    }
+    let frames = Tensor::stack(&frames, 0);
+    let depth = model.depth(&frames)?;
+    for (i, f) in files.iter().enumerate() {
+        let stem = f
+            .file_stem()
+            .context("frame name")?
+            .to_string_lossy()
+            .into_owned();
+        let (fw, fh) = native[i];
+        let d = resize_depth(&depth.get(i as i64), fw, fh)?;
+        std::fs::create_dir_all(a.out.join("depth"))
+            .with_context(|| format!("creating {}", a.out.display()))?;
+        write_depth_png(&a.out.join("depth").join(format!("{stem}.png")), &d)?;
+        let inv: Vec<f32> = d
+            .data()
+            .iter()
+            .map(|v| if *v > 0.0 { 1.0 / v } else { 0.0 })
+            .collect();
+        let hi = inv.iter().cloned().fold(0.0f32, f32::max);
+        let rgb = crate::plots::colour_map(&inv, fw as u32, fh as u32, 0.0, hi);
+        let img = image::RgbImage::from_raw(rgb.width, rgb.height, rgb.data)
+            .context("colour map buffer")?;
+        save_png(
+            &a.out.join("depth_color").join(format!("{stem}.png")),
+            &image::DynamicImage::ImageRgb8(img),
+        )?;
+    }
+    let n = files.len();
+    if n >= 2 {
+        let length = SNIPPET_LENGTH.min(n);
+        let step = length - 1;
+        let starts: Vec<usize> = (0..n - 1)
+            .step_by(step)
+            .map(|s| s.min(n - length))
+            .collect();
+        let motions = model.window_motions(&frames, &starts, length)?;
+        let pair: Vec<Matrix4<f64>> = (0..n - 1)
+            .map(|j| {
+                let wi = (j / step).min(starts.len() - 1);
+                motions[wi][j - starts[wi]]
+            })
+            .collect();
+        let traj = integrate(&pair);
+        std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+        write_kitti_poses(&a.out.join("trajectory.txt"), &traj)?;
+        let times: Vec<f64> = (0..n).map(|i| i as f64 * 0.1).collect();
+        write_tum(&a.out.join("trajectory_tum.txt"), &tum_of(&traj, &times))?;
+    }
+    println!(
+        "wrote {} depth maps and a {n}-frame trajectory to {}",
+        n,
+        a.out.display()
+    );
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn integrate_inverts_relative_motions() {
+        let poses: Vec<Matrix4<f64>> = (0..6)
+            .map(|i| {
+                wcpu::pose_vec_to_matrix(&[
+                    0.0,
+                    0.02 * i as f64,
+                    0.0,
+                    0.1 * i as f64,
+                    0.0,
+                    1.0 * i as f64,
+                ])
+            })
+            .collect();
+        let rebased = rebase(&poses);
+        let back = integrate(&relative_motions(&poses));
+        for (a, b) in rebased.iter().zip(&back) {
+            assert!((a - b).abs().max() < 1e-12);
+        }
+    }
+}

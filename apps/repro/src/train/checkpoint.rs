@@ -1,0 +1,186 @@
+//! Checkpoints: one folder per saved step, committed by a rename, pointed to by `latest.json`.
+//!
+//! ```text
+//! checkpoints/step-00000500/<net>.safetensors      one file per network (VarStore, all variables incl. BN stats)
+//! checkpoints/step-00000500/adam_<opt>.safetensors Adam moments m and v (named m/<var>, v/<var>)
+//! checkpoints/step-00000500/state.json             step, optimiser steps and hyper-parameters, RNG state, losses
+//! checkpoints/latest.json                          {"step": 500, "dir": "step-00000500"}
+//! ```
+//! The folder is written under a temporary name and renamed when complete; `latest.json` is then
+//! replaced atomically. A run killed at any moment therefore finds the previous complete checkpoint.
+//! The last [`KEEP_CHECKPOINTS`] folders are kept.
+
+use std::fs;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use serde::{Deserialize, Serialize};
+use tch::nn::VarStore;
+
+use super::adam::{Adam, AdamState};
+use super::rundir::write_atomic;
+
+/// How many step folders survive pruning.
+pub const KEEP_CHECKPOINTS: usize = 2;
+
+/// `checkpoints/latest.json`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Latest {
+    /// Step of the latest complete checkpoint.
+    pub step: u64,
+    /// Its folder name inside `checkpoints/`.
+    pub dir: String,
+}
+
+/// The random state needed to continue a run exactly. All randomness of the trainer is derived
+/// from `seed` and the step (data order per epoch, augmentation and dropout per step), so the
+/// state is the seed plus the position.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct RngState {
+    /// Master seed.
+    pub seed: u64,
+    /// Next step to run.
+    pub next_step: u64,
+}
+
+/// `state.json` of a checkpoint.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct TrainState {
+    /// Format version of this file.
+    pub format: u32,
+    /// Steps completed.
+    pub step: u64,
+    /// Variant name.
+    pub variant: String,
+    /// Generator optimiser.
+    pub adam_g: AdamState,
+    /// Discriminator optimiser (absent when the variant has no discriminator).
+    pub adam_d: Option<AdamState>,
+    /// RNG state.
+    pub rng: RngState,
+    /// Networks saved, in order.
+    pub nets: Vec<String>,
+    /// Loss terms of the last completed step.
+    pub last_losses: serde_json::Value,
+}
+
+/// Current format version.
+pub const FORMAT: u32 = 1;
+
+fn step_dir_name(step: u64) -> String {
+    format!("step-{step:08}")
+}
+
+/// Saves a checkpoint of `nets` and both optimisers; returns its folder.
+pub fn save(
+    ckpt_root: &Path,
+    state: &TrainState,
+    nets: &[(&str, &VarStore)],
+    adam_g: &Adam,
+    adam_d: Option<&Adam>,
+) -> Result<PathBuf> {
+    fs::create_dir_all(ckpt_root).with_context(|| format!("creating {}", ckpt_root.display()))?;
+    let name = step_dir_name(state.step);
+    let tmp = ckpt_root.join(format!(".{name}.tmp-{}", std::process::id()));
+    if tmp.exists() {
+        fs::remove_dir_all(&tmp).ok();
+    }
+    fs::create_dir_all(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+    for (net, vs) in nets {
+        let path = tmp.join(format!("{net}.safetensors"));
+        vs.save(&path)
+            .with_context(|| format!("saving {}", path.display()))?;
+    }
+    let mut state = state.clone();
+    state.adam_g = adam_g.save(&tmp.join("adam_g.safetensors"))?;
+    state.adam_d = match adam_d {
+        Some(a) => Some(a.save(&tmp.join("adam_d.safetensors"))?),
+        None => None,
+    };
+    state.nets = nets.iter().map(|(n, _)| n.to_string()).collect();
+    let json = serde_json::to_vec_pretty(&state)?;
+    fs::write(tmp.join("state.json"), json)
+        .with_context(|| format!("writing {}/state.json", tmp.display()))?;
+    let final_dir = ckpt_root.join(&name);
+    if final_dir.exists() {
+        fs::remove_dir_all(&final_dir)
+            .with_context(|| format!("replacing {}", final_dir.display()))?;
+    }
+    fs::rename(&tmp, &final_dir)
+        .with_context(|| format!("renaming {} -> {}", tmp.display(), final_dir.display()))?;
+    let latest = Latest {
+        step: state.step,
+        dir: name,
+    };
+    write_atomic(
+        &ckpt_root.join("latest.json"),
+        &serde_json::to_vec_pretty(&latest)?,
+    )?;
+    prune(ckpt_root)?;
+    Ok(final_dir)
+}
+
+fn prune(ckpt_root: &Path) -> Result<()> {
+    let mut dirs: Vec<String> = fs::read_dir(ckpt_root)?
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with("step-"))
+        .collect();
+    dirs.sort();
+    if dirs.len() > KEEP_CHECKPOINTS {
+        for old in &dirs[..dirs.len() - KEEP_CHECKPOINTS] {
+            fs::remove_dir_all(ckpt_root.join(old)).ok();
+        }
+    }
+    Ok(())
+}
+
+/// The latest complete checkpoint, if any.
+pub fn latest(ckpt_root: &Path) -> Result<Option<(PathBuf, TrainState)>> {
+    let path = ckpt_root.join("latest.json");
+    if !path.is_file() {
+        return Ok(None);
+    }
+    let latest: Latest = serde_json::from_slice(&fs::read(&path)?)
+        .with_context(|| format!("parsing {}", path.display()))?;
+    let dir = ckpt_root.join(&latest.dir);
+    let state = read_state(&dir)?;
+    if state.step != latest.step {
+        bail!(
+            "{}: step {} does not match latest.json's {}",
+            dir.display(),
+            state.step,
+            latest.step
+        );
+    }
+    Ok(Some((dir, state)))
+}
+
+/// Reads `state.json` of a checkpoint folder.
+pub fn read_state(dir: &Path) -> Result<TrainState> {
+    let path = dir.join("state.json");
+    let state: TrainState = serde_json::from_slice(
+        &fs::read(&path).with_context(|| format!("reading {}", path.display()))?,
+    )
+    .with_context(|| format!("parsing {}", path.display()))?;
+    if state.format != FORMAT {
+        bail!(
+            "{}: checkpoint format {} (this build reads {FORMAT})",
+            path.display(),
+            state.format
+        );
+    }
+    Ok(state)
+}
+
+/// Loads one network's variables from a checkpoint folder.
+pub fn load_net(dir: &Path, net: &str, vs: &mut VarStore) -> Result<()> {
+    let path = dir.join(format!("{net}.safetensors"));
+    vs.load(&path)
+        .with_context(|| format!("loading {}", path.display()))
+}
+
+/// Restores an optimiser from a checkpoint folder.
+pub fn load_adam(dir: &Path, which: &str, state: &AdamState, adam: &mut Adam) -> Result<()> {
+    adam.load(state, &dir.join(format!("adam_{which}.safetensors")))
+}

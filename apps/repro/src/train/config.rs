@@ -1,0 +1,377 @@
+//! The training configuration: one TOML file per variant (`configs/*.toml`), every hyper-parameter listed.
+//!
+//! Configuration is data: the five ablation variants differ only in their `[method]` switches and
+//! the weights in `[loss]`. Unknown keys are an error (`deny_unknown_fields`) so a typo never falls
+//! back silently to a default. The defaults below are the documented values (see `docs/METHOD.md`).
+
+use std::path::Path;
+
+use anyhow::{Context, Result, bail};
+use serde::{Deserialize, Serialize};
+
+/// A whole training configuration (the root of a `configs/<variant>.toml`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Run control: steps, intervals, seed, device.
+    pub run: RunConfig,
+    /// Which data, at which size, in which snippets.
+    pub data: DataConfig,
+    /// Network sizes.
+    pub model: ModelConfig,
+    /// Which modules and loss terms the variant enables (Section 4.C).
+    pub method: MethodConfig,
+    /// Loss weights of Eq. 13 and the constants inside the terms.
+    pub loss: LossConfig,
+    /// Adam for the generator and for the discriminator.
+    pub optim: OptimConfig,
+    /// Model-based haze priors used by L_rec / L_aux (Eq. 3, 4).
+    pub haze: HazeConfig,
+}
+
+/// Run control.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    /// Variant name written into logs and tables (e.g. "complete").
+    pub name: String,
+    /// Seed for network initialisation, data order, augmentation and dropout.
+    pub seed: u64,
+    /// `auto`, `cpu` or `cuda` (`cuda:N` also accepted).
+    pub device: String,
+    /// Number of optimisation steps (one step = one batch for G and one for D).
+    pub steps: u64,
+    /// Write a `log.jsonl` line every this many steps.
+    pub log_every: u64,
+    /// Write a checkpoint every this many steps (and always at the end).
+    pub checkpoint_every: u64,
+    /// Save sample PNGs (synthesised image, depth, transmission) every this many steps (0 = never).
+    pub sample_every: u64,
+    /// Number of CPU threads for libtorch (0 = leave libtorch's default).
+    pub threads: usize,
+}
+
+/// Data selection and sizes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DataConfig {
+    /// Root of a KITTI odometry-layout tree (the embedded world, KITTI, foggy KITTI).
+    pub root: String,
+    /// Image folder inside each sequence (`image_2` = left colour camera).
+    pub camera: String,
+    /// Training sequences (paper: 00-08).
+    pub train_sequences: Vec<String>,
+    /// Test sequences (paper: 09, 10).
+    pub test_sequences: Vec<String>,
+    /// Training height in pixels (multiple of 32).
+    pub height: usize,
+    /// Training width in pixels (multiple of 32).
+    pub width: usize,
+    /// Frames per training snippet L (>= 2).
+    pub snippet_length: usize,
+    /// Frame stride inside a snippet.
+    pub frame_stride: usize,
+    /// Snippets per batch.
+    pub batch_size: usize,
+    /// Background loader threads.
+    pub workers: usize,
+    /// Colour jitter + horizontal flip.
+    pub augment: bool,
+    /// Keep decoded, resized frames in memory.
+    pub cache: bool,
+}
+
+/// Network sizes (fogvo-nets configs are built from these).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelConfig {
+    /// ResNet depth of the depth / multi-task encoder (18, 34, 50; paper: 50).
+    pub depth_layers: usize,
+    /// ResNet depth of the clear-image encoder (paper: 50).
+    pub clear_layers: usize,
+    /// ResNet depth of the pose encoder (paper: 18).
+    pub pose_layers: usize,
+    /// Channel width multiplier base of the encoders (64 = torchvision).
+    pub encoder_width: i64,
+    /// Channels of the decoder stages, coarse to fine order as monodepth2 `[16, 32, 64, 128, 256]`.
+    pub decoder_channels: Vec<i64>,
+    /// Hidden units of each LSTM direction (paper: 1000).
+    pub lstm_hidden: i64,
+    /// LSTM layers (paper: 2).
+    pub lstm_layers: i64,
+    /// Width of the pose feature vector from the two fully connected layers.
+    pub pose_feature: i64,
+    /// Dropout after the fully connected layers (paper: 0.3).
+    pub dropout: f64,
+    /// Base width of the discriminator.
+    pub disc_width: i64,
+    /// Channel cap of the discriminator.
+    pub disc_max_width: i64,
+    /// Number of stride-2 stages of the discriminator.
+    pub disc_layers: usize,
+    /// Width of VGG-16's first block for L_per (64 = torchvision; pretrained weights need 64).
+    pub vgg_width: i64,
+    /// Pyramid scales used by the losses (Eq. 13 over all scales; monodepth2: 4).
+    pub scales: usize,
+}
+
+/// The variant switches (Section 4.C, DESIGN.md "Variants").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MethodConfig {
+    /// LSGAN on the forward half's synthesised images (all variants: yes).
+    pub forward_gan: bool,
+    /// The backward half-cycle, its GAN term and L_cyc (Eq. 9, 10).
+    pub backward_half: bool,
+    /// L_gra (Eq. 11) and L_per (Eq. 12).
+    pub robust_losses: bool,
+    /// Multi-task depth module: shared encoder, transmission decoder, clear-image net, L_rec, L_aux.
+    pub multitask_depth: bool,
+    /// Explainability masks from the pose net weighting Eq. 5 (with L_reg).
+    pub explainability_mask: bool,
+}
+
+/// Eq. 13 weights and the constants inside the terms.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LossConfig {
+    /// lambda_p: pixel loss Eq. 5.
+    pub photometric: f64,
+    /// alpha of Eq. 5 (SSIM share, 0.85).
+    pub ssim_alpha: f64,
+    /// lambda_reg: weight of L_reg(M) inside Eq. 5 (SfMLearner: 0.2).
+    pub mask_reg: f64,
+    /// lambda_s: edge-aware smoothness Eq. 6 (divided by 2^scale).
+    pub smoothness: f64,
+    /// lambda_gan: generator LSGAN term Eq. 8 (per half).
+    pub gan: f64,
+    /// lambda_cyc: pose cycle consistency Eq. 10.
+    pub cycle: f64,
+    /// lambda_gra: gradient loss Eq. 11.
+    pub gradient: f64,
+    /// lambda_per: perceptual loss Eq. 12.
+    pub perceptual: f64,
+    /// lambda_rec: hazy-image reconstruction Eq. 3.
+    pub rec: f64,
+    /// lambda_aux: transmission prior Eq. 4.
+    pub aux: f64,
+    /// File of VGG-16 `features` weights (safetensors). Empty = random initialisation (said in the log).
+    pub vgg_weights: String,
+    /// torchvision `features` index whose output feeds L_per (25 = relu5_1).
+    pub vgg_layer: usize,
+}
+
+/// Adam settings (generator and discriminator have separate optimisers).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OptimConfig {
+    /// Generator learning rate (paper: 1e-4).
+    pub lr: f64,
+    /// Discriminator learning rate.
+    pub disc_lr: f64,
+    /// Adam beta1.
+    pub beta1: f64,
+    /// Adam beta2.
+    pub beta2: f64,
+    /// Adam epsilon.
+    pub eps: f64,
+    /// L2 weight decay added to the gradient (0 = none).
+    pub weight_decay: f64,
+    /// Clip the global gradient norm of each optimiser to this (0 = no clipping).
+    pub grad_clip: f64,
+}
+
+/// Model-based haze priors (fogvo-haze) for L_rec and L_aux.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HazeConfig {
+    /// Dark-channel patch (15).
+    pub dark_patch: usize,
+    /// omega of `t_tra = 1 - omega * dark(I / A)` (0.95).
+    pub omega: f64,
+    /// Guided-filter radius refining t_tra.
+    pub guided_radius: usize,
+    /// Guided-filter epsilon.
+    pub guided_eps: f64,
+}
+
+impl TrainConfig {
+    /// Parses a TOML string and validates it.
+    pub fn from_toml_str(text: &str) -> Result<Self> {
+        let cfg: TrainConfig = toml::from_str(text).context("parsing training config")?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Reads and validates `path`.
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("reading config {}", path.display()))?;
+        Self::from_toml_str(&text).with_context(|| format!("in config {}", path.display()))
+    }
+
+    /// Serialises to TOML (written into the run dir as `config.toml`).
+    pub fn to_toml_string(&self) -> Result<String> {
+        toml::to_string_pretty(self).context("serialising config")
+    }
+
+    /// Checks ranges that serde cannot.
+    pub fn validate(&self) -> Result<()> {
+        let d = &self.data;
+        if d.height % 32 != 0 || d.width % 32 != 0 || d.height == 0 || d.width == 0 {
+            bail!(
+                "data.height/width must be positive multiples of 32, got {}x{}",
+                d.height,
+                d.width
+            );
+        }
+        if d.snippet_length < 2 {
+            bail!("data.snippet_length must be >= 2, got {}", d.snippet_length);
+        }
+        if d.batch_size == 0 || d.frame_stride == 0 {
+            bail!("data.batch_size and data.frame_stride must be >= 1");
+        }
+        let m = &self.model;
+        for (name, l) in [
+            ("depth_layers", m.depth_layers),
+            ("clear_layers", m.clear_layers),
+            ("pose_layers", m.pose_layers),
+        ] {
+            if ![18, 34, 50].contains(&l) {
+                bail!("model.{name} must be 18, 34 or 50, got {l}");
+            }
+        }
+        if m.decoder_channels.len() != 5 {
+            bail!(
+                "model.decoder_channels needs 5 entries, got {}",
+                m.decoder_channels.len()
+            );
+        }
+        if !(1..=4).contains(&m.scales) {
+            bail!("model.scales must be in 1..=4, got {}", m.scales);
+        }
+        if !(0.0..1.0).contains(&m.dropout) {
+            bail!("model.dropout must be in [0, 1), got {}", m.dropout);
+        }
+        if self.run.steps == 0 || self.run.checkpoint_every == 0 || self.run.log_every == 0 {
+            bail!("run.steps, run.checkpoint_every and run.log_every must be >= 1");
+        }
+        let o = &self.optim;
+        if o.lr <= 0.0
+            || o.disc_lr <= 0.0
+            || !(0.0..1.0).contains(&o.beta1)
+            || !(0.0..1.0).contains(&o.beta2)
+        {
+            bail!("optim: lr > 0 and betas in [0, 1) required");
+        }
+        if !(0.0..=1.0).contains(&self.loss.ssim_alpha) {
+            bail!("loss.ssim_alpha must be in [0, 1]");
+        }
+        let weights = [
+            self.loss.photometric,
+            self.loss.mask_reg,
+            self.loss.smoothness,
+            self.loss.gan,
+            self.loss.cycle,
+            self.loss.gradient,
+            self.loss.perceptual,
+            self.loss.rec,
+            self.loss.aux,
+        ];
+        if weights.iter().any(|w| !w.is_finite() || *w < 0.0) {
+            bail!("loss weights must be finite and >= 0");
+        }
+        if self.method.backward_half && !self.method.forward_gan && self.loss.gan > 0.0 {
+            // Allowed, but the GAN term is then only on the backward half; keep it explicit.
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn configs_dir() -> std::path::PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs")
+    }
+
+    #[test]
+    fn every_shipped_config_parses_and_variants_differ_only_as_designed() {
+        let mut seen = Vec::new();
+        for name in [
+            "baseline",
+            "cycle",
+            "robust",
+            "multitask",
+            "complete",
+            "demo",
+        ] {
+            let cfg = TrainConfig::load(&configs_dir().join(format!("{name}.toml"))).unwrap();
+            seen.push((name, cfg));
+        }
+        let m = |n: &str| seen.iter().find(|(k, _)| *k == n).unwrap().1.method;
+        assert!(
+            !m("baseline").backward_half
+                && !m("baseline").robust_losses
+                && !m("baseline").multitask_depth
+        );
+        assert!(
+            m("cycle").backward_half && !m("cycle").robust_losses && !m("cycle").multitask_depth
+        );
+        assert!(
+            m("robust").backward_half && m("robust").robust_losses && !m("robust").multitask_depth
+        );
+        assert!(
+            !m("multitask").backward_half
+                && !m("multitask").robust_losses
+                && m("multitask").multitask_depth
+        );
+        assert!(
+            m("complete").backward_half
+                && m("complete").robust_losses
+                && m("complete").multitask_depth
+        );
+        assert_eq!(m("demo"), m("complete"));
+        for (name, cfg) in &seen {
+            assert!(cfg.method.forward_gan, "{name}");
+            if *name != "demo" {
+                assert_eq!(cfg.optim.lr, 1e-4, "{name}");
+            }
+        }
+        // The five paper variants share everything but the switches.
+        let base = &seen[0].1;
+        for (_, cfg) in &seen[1..5] {
+            assert_eq!(cfg.loss, base.loss);
+            assert_eq!(cfg.model, base.model);
+            assert_eq!(cfg.optim, base.optim);
+            assert_eq!(cfg.data, base.data);
+        }
+    }
+
+    #[test]
+    fn unknown_key_is_an_error_naming_it() {
+        let text = std::fs::read_to_string(configs_dir().join("demo.toml")).unwrap();
+        let bad = text.replace("[loss]\n", "[loss]\nphotometrik = 1.0\n");
+        assert_ne!(bad, text);
+        let err = format!("{:#}", TrainConfig::from_toml_str(&bad).unwrap_err());
+        assert!(err.contains("photometrik"), "{err}");
+    }
+
+    #[test]
+    fn round_trip_and_range_checks() {
+        let text = std::fs::read_to_string(configs_dir().join("demo.toml")).unwrap();
+        let cfg = TrainConfig::from_toml_str(&text).unwrap();
+        let again = TrainConfig::from_toml_str(&cfg.to_toml_string().unwrap()).unwrap();
+        assert_eq!(cfg, again);
+        let mut bad = cfg.clone();
+        bad.data.height = 100;
+        assert!(bad.validate().is_err());
+        let mut bad = cfg.clone();
+        bad.data.snippet_length = 1;
+        assert!(bad.validate().is_err());
+        let mut bad = cfg;
+        bad.loss.cycle = -1.0;
+        assert!(bad.validate().is_err());
+    }
+}

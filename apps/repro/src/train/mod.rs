@@ -1,0 +1,428 @@
+//! `repro train`: the cycled-GAN trainer of the paper (DESIGN.md, "The method").
+//!
+//! [`cycle`] is the method (the two halves and Eq. 13); this module runs it: config, networks,
+//! the two Adam optimisers, the data, logging, samples, checkpoints and `--resume`.
+
+pub mod adam;
+pub mod checkpoint;
+pub mod config;
+pub mod cycle;
+pub mod data;
+pub mod model;
+pub mod rundir;
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::Result;
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use serde_json::json;
+use tch::Device;
+
+use adam::{Adam, AdamParams};
+use checkpoint::{FORMAT, RngState, TrainState};
+use config::TrainConfig;
+use cycle::{Batch, ModuleCalls, Sample, StepLosses, train_step};
+use model::{DISC, Networks};
+use rundir::{JsonlLog, RunDir, write_atomic};
+
+/// The loss terms shown in the progress bar.
+const BAR_TERMS: [&str; 5] = ["photometric", "cycle", "gan", "rec", "d_loss"];
+/// Loss terms drawn in the training curves.
+pub const CURVE_TERMS: [&str; 12] = [
+    "g_total",
+    "photometric",
+    "photometric_fwd",
+    "photometric_bwd",
+    "smoothness",
+    "gan",
+    "d_loss",
+    "cycle",
+    "gradient",
+    "perceptual",
+    "rec",
+    "aux",
+];
+
+/// Message prefix of a run stopped by a non-finite loss.
+pub const NON_FINITE: &str = "non-finite loss";
+
+/// A run's networks and optimisers, stepped batch by batch.
+pub struct Trainer {
+    /// The config.
+    pub cfg: TrainConfig,
+    /// Every network.
+    pub nets: Networks,
+    /// Generator optimiser (depth, pose, clear-image nets).
+    pub adam_g: Adam,
+    /// Discriminator optimiser.
+    pub adam_d: Option<Adam>,
+    /// Steps completed.
+    pub step: u64,
+    /// Module-call counters (tests).
+    pub calls: ModuleCalls,
+}
+
+fn adam_params(cfg: &TrainConfig, lr: f64) -> AdamParams {
+    let o = &cfg.optim;
+    AdamParams {
+        lr,
+        beta1: o.beta1,
+        beta2: o.beta2,
+        eps: o.eps,
+        weight_decay: o.weight_decay,
+        grad_clip: o.grad_clip,
+    }
+}
+
+/// A per-step seed (dropout), so a resumed run draws the same dropout masks.
+fn step_seed(seed: u64, step: u64) -> i64 {
+    (seed.wrapping_mul(1_000_003).wrapping_add(step) & 0x7fff_ffff_ffff) as i64
+}
+
+impl Trainer {
+    /// Builds the networks (seeded) and optimisers.
+    pub fn new(cfg: &TrainConfig, device: Device, weights: Option<&Path>) -> Result<Self> {
+        let nets = Networks::new(cfg, device, cfg.run.seed, weights)?;
+        let adam_g = Adam::new(
+            adam_params(cfg, cfg.optim.lr),
+            Adam::collect(&nets.generator_stores()),
+        )?;
+        let adam_d = match &nets.disc {
+            Some((vs, _)) => Some(Adam::new(
+                adam_params(cfg, cfg.optim.disc_lr),
+                Adam::collect(&[(DISC, vs)]),
+            )?),
+            None => None,
+        };
+        Ok(Self {
+            cfg: cfg.clone(),
+            nets,
+            adam_g,
+            adam_d,
+            step: 0,
+            calls: ModuleCalls::default(),
+        })
+    }
+
+    /// One optimisation step on `batch`.
+    /// The batch is moved to the networks' device first (the loader builds CPU tensors).
+    pub fn train_step(&mut self, batch: &Batch) -> Result<(StepLosses, Sample)> {
+        tch::manual_seed(step_seed(self.cfg.run.seed, self.step));
+        let device = self.nets.generator.depth_vs.device();
+        let batch = Batch {
+            frames: batch.frames.to_device(device),
+            k: batch.k.to_device(device),
+        };
+        let out = train_step(
+            &self.cfg,
+            &self.nets,
+            &mut self.adam_g,
+            self.adam_d.as_mut(),
+            &batch,
+            self.step,
+            &mut self.calls,
+        )?;
+        self.step += 1;
+        Ok(out)
+    }
+
+    /// Saves a checkpoint of the current state under `ckpt_root`.
+    pub fn save(&self, ckpt_root: &Path, last: &StepLosses) -> Result<PathBuf> {
+        let state = TrainState {
+            format: FORMAT,
+            step: self.step,
+            variant: self.cfg.run.name.clone(),
+            adam_g: adam::AdamState {
+                params: adam_params(&self.cfg, self.cfg.optim.lr),
+                step: 0,
+                names: vec![],
+            },
+            adam_d: None,
+            rng: RngState {
+                seed: self.cfg.run.seed,
+                next_step: self.step,
+            },
+            nets: vec![],
+            last_losses: serde_json::to_value(&last.values)?,
+        };
+        checkpoint::save(
+            ckpt_root,
+            &state,
+            &self.nets.all_stores(),
+            &self.adam_g,
+            self.adam_d.as_ref(),
+        )
+    }
+
+    /// Restores the latest checkpoint under `ckpt_root`; returns its step, or `None` when there is none.
+    pub fn resume(&mut self, ckpt_root: &Path) -> Result<Option<u64>> {
+        let Some((dir, state)) = checkpoint::latest(ckpt_root)? else {
+            return Ok(None);
+        };
+        if state.variant != self.cfg.run.name {
+            anyhow::bail!(
+                "{} is a checkpoint of variant {}, not {}",
+                dir.display(),
+                state.variant,
+                self.cfg.run.name
+            );
+        }
+        self.nets.load_checkpoint(&dir)?;
+        checkpoint::load_adam(&dir, "g", &state.adam_g, &mut self.adam_g)?;
+        if let (Some(a), Some(s)) = (self.adam_d.as_mut(), state.adam_d.as_ref()) {
+            checkpoint::load_adam(&dir, "d", s, a)?;
+        }
+        self.step = state.step;
+        Ok(Some(state.step))
+    }
+}
+
+/// `repro train` arguments.
+#[derive(clap::Args, Debug, Clone)]
+pub struct TrainArgs {
+    /// Config file (`configs/<variant>.toml`).
+    #[arg(long)]
+    pub config: PathBuf,
+    /// Data root (overrides data.root).
+    #[arg(long)]
+    pub data: Option<PathBuf>,
+    /// Run directory (default runs/<run.name>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Device: auto, cpu, cuda, cuda:N (overrides run.device).
+    #[arg(long)]
+    pub device: Option<String>,
+    /// Number of steps (overrides run.steps).
+    #[arg(long, conflicts_with = "epochs")]
+    pub steps: Option<u64>,
+    /// Number of epochs over the training snippets (sets the steps).
+    #[arg(long)]
+    pub epochs: Option<u64>,
+    /// Continue from the run directory's latest checkpoint.
+    #[arg(long)]
+    pub resume: bool,
+    /// Folder of torchvision weights (resnet18/34/50.safetensors, vgg16.safetensors); else random init.
+    #[arg(long)]
+    pub weights: Option<PathBuf>,
+    /// Seed (overrides run.seed).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// No progress bar (plain log lines every run.log_every steps).
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// What a finished run reports.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct TrainSummary {
+    /// Run directory.
+    pub run_dir: PathBuf,
+    /// Steps completed.
+    pub steps: u64,
+    /// Wall time of this invocation (s).
+    pub seconds: f64,
+    /// Mean frames per second of this invocation.
+    pub frames_per_second: f64,
+    /// Losses of the last step.
+    pub last_losses: std::collections::BTreeMap<String, f64>,
+    /// How each network was initialised.
+    pub init: Vec<(String, String)>,
+}
+
+fn save_sample(dir: &Path, step: u64, s: &Sample) -> Result<()> {
+    use crate::eval::seq::save_rgb;
+    let d = dir.join(format!("step-{step:08}"));
+    save_rgb(&d.join("target.png"), &s.target)?;
+    save_rgb(&d.join("synthesised_fwd.png"), &s.synthesised)?;
+    if let Some(b) = &s.synthesised_b {
+        save_rgb(&d.join("synthesised_bwd.png"), b)?;
+    }
+    let disp = &s.disparity;
+    let max = disp.max().double_value(&[]).max(1e-6);
+    save_rgb(&d.join("disparity.png"), &(disp / max))?;
+    if let Some(t) = &s.transmission {
+        save_rgb(&d.join("transmission.png"), t)?;
+    }
+    if let Some(j) = &s.clear {
+        save_rgb(&d.join("clear.png"), j)?;
+    }
+    Ok(())
+}
+
+/// Resolves the config of `args` (file plus overrides).
+pub fn resolve_config(args: &TrainArgs) -> Result<TrainConfig> {
+    let mut cfg = TrainConfig::load(&args.config)?;
+    if let Some(d) = &args.data {
+        cfg.data.root = d.to_string_lossy().into_owned();
+    }
+    if let Some(d) = &args.device {
+        cfg.run.device = d.clone();
+    }
+    if let Some(s) = args.steps {
+        cfg.run.steps = s;
+    }
+    if let Some(s) = args.seed {
+        cfg.run.seed = s;
+    }
+    cfg.validate()?;
+    Ok(cfg)
+}
+
+/// Runs `repro train`.
+pub fn run(args: &TrainArgs) -> Result<TrainSummary> {
+    let mut cfg = resolve_config(args)?;
+    let device = crate::device::parse_device(&cfg.run.device)?;
+    if cfg.run.threads > 0 {
+        tch::set_num_threads(cfg.run.threads as i32);
+    }
+    if let Device::Cuda(_) = device {
+        tch::Cuda::cudnn_set_benchmark(true);
+    }
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("runs").join(&cfg.run.name));
+    let root = data::data_root(&cfg, None);
+    let dataset = data::SnippetDataset::open(&cfg, &root)?;
+    if let Some(e) = args.epochs {
+        cfg.run.steps = (e * dataset.steps_per_epoch()).max(1);
+    }
+    let rd = RunDir::create(&out)?;
+    if args.resume && rd.config().is_file() {
+        let previous = TrainConfig::load(&rd.config())?;
+        if previous.method != cfg.method || previous.model != cfg.model || previous.loss != cfg.loss
+        {
+            anyhow::bail!(
+                "--resume: {} was trained with a different method/model/loss config",
+                rd.config().display()
+            );
+        }
+    }
+    write_atomic(&rd.config(), cfg.to_toml_string()?.as_bytes())?;
+
+    let mut trainer = Trainer::new(&cfg, device, args.weights.as_deref())?;
+    let resumed = if args.resume {
+        trainer.resume(&rd.checkpoints())?
+    } else {
+        None
+    };
+    let start = trainer.step;
+    let mut log = JsonlLog::open(&rd.log(), resumed)?;
+    log.write(&json!({
+        "event": if resumed.is_some() { "resume" } else { "start" },
+        "variant": cfg.run.name,
+        "step": start,
+        "device": format!("{device:?}"),
+        "data": dataset.describe(),
+        "steps": cfg.run.steps,
+        "init": trainer.nets.init,
+        "weights": args.weights.as_ref().map(|p| p.display().to_string()),
+    }))?;
+    for (net, how) in &trainer.nets.init {
+        if how.starts_with("random") {
+            eprintln!("repro train: {net}: {how}");
+        }
+    }
+    if start >= cfg.run.steps {
+        eprintln!(
+            "repro train: {} already has {start} >= {} steps",
+            out.display(),
+            cfg.run.steps
+        );
+    }
+
+    let frames_per_step = (cfg.data.batch_size * cfg.data.snippet_length) as f64;
+    let bar = ProgressBar::new(cfg.run.steps);
+    if args.quiet {
+        bar.set_draw_target(ProgressDrawTarget::hidden());
+    }
+    bar.set_style(
+        ProgressStyle::with_template("{prefix} [{elapsed_precise}] {bar:30} {pos}/{len} {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    bar.set_prefix(cfg.run.name.clone());
+    bar.set_position(start);
+    let mut loader = data::Prefetcher::start(dataset, start, cfg.run.steps);
+    let t0 = Instant::now();
+    let mut last = StepLosses {
+        values: Default::default(),
+    };
+    let mut window = (Instant::now(), 0u64);
+    while trainer.step < cfg.run.steps {
+        let step = trainer.step;
+        let batch = loader.next(step)?;
+        let (losses, sample) = match trainer.train_step(&batch) {
+            Ok(v) => v,
+            Err(e) if format!("{e:#}").contains(NON_FINITE) => {
+                // Parameters were not updated: save the last finite state, then stop.
+                let dir = trainer.save(&rd.checkpoints(), &last)?;
+                log.write(
+                    &json!({"event": "non_finite", "step": step, "message": format!("{e:#}"),
+                    "checkpoint": dir.display().to_string()}),
+                )?;
+                bar.abandon();
+                return Err(e.context(format!(
+                    "training stopped at step {step}; last finite state saved in {}",
+                    dir.display()
+                )));
+            }
+            Err(e) => return Err(e.context(format!("training step {step}"))),
+        };
+        last = losses;
+        let done = trainer.step;
+        window.1 += 1;
+        let fps = frames_per_step * window.1 as f64 / window.0.elapsed().as_secs_f64().max(1e-9);
+        if done % cfg.run.log_every == 0 || done == cfg.run.steps {
+            log.write(
+                &json!({"step": done, "losses": last.values, "frames_per_s": fps,
+                "elapsed_s": t0.elapsed().as_secs_f64()}),
+            )?;
+            let msg: Vec<String> = BAR_TERMS
+                .iter()
+                .filter_map(|k| last.values.get(*k).map(|v| format!("{k} {v:.4}")))
+                .collect();
+            bar.set_message(format!("{fps:.1} frames/s {}", msg.join(" ")));
+            if args.quiet {
+                eprintln!(
+                    "[{}] step {done}/{} {fps:.1} frames/s {}",
+                    cfg.run.name,
+                    cfg.run.steps,
+                    msg.join(" ")
+                );
+            }
+            window = (Instant::now(), 0);
+        }
+        if cfg.run.sample_every > 0 && done % cfg.run.sample_every == 0 {
+            save_sample(&rd.samples(), done, &sample)?;
+        }
+        if done % cfg.run.checkpoint_every == 0 || done == cfg.run.steps {
+            trainer.save(&rd.checkpoints(), &last)?;
+        }
+        bar.set_position(done);
+    }
+    bar.finish();
+    let seconds = t0.elapsed().as_secs_f64();
+    let ran = trainer.step - start;
+    log.write(&json!({"event": "end", "step": trainer.step, "seconds": seconds}))?;
+    let entries = rundir::read_jsonl(&rd.log())?;
+    if let Err(e) = crate::plots::training_curves(
+        &rd.plots().join("training_curves"),
+        &format!("{}: training losses", cfg.run.name),
+        &entries,
+        &CURVE_TERMS,
+    ) {
+        eprintln!("repro train: no training-curve plot: {e:#}");
+    }
+    Ok(TrainSummary {
+        run_dir: out,
+        steps: trainer.step,
+        seconds,
+        frames_per_second: frames_per_step * ran as f64 / seconds.max(1e-9),
+        last_losses: last.values,
+        init: trainer.nets.init.clone(),
+    })
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,355 @@
+//! The networks of one variant, each in its own `VarStore` (one safetensors file per network in a
+//! checkpoint): depth (plain or multi-task), clear image, pose, discriminator, VGG-16.
+
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use tch::nn::VarStore;
+use tch::{Device, Tensor};
+
+use fogvo_nets::{
+    ClearImageNet, DecoderConfig, DepthNet, Discriminator, DiscriminatorConfig, EncoderConfig,
+    EncoderDecoderConfig, LEAKY_SLOPE, LoadOptions, MultiTaskDepthNet, POSE_SCALE, PoseNet,
+    PoseNetConfig, Vgg16Features, VggConfig, WeightsInit, load_or_random,
+};
+
+use super::config::TrainConfig;
+
+/// Network names: the checkpoint file stems and the Adam variable prefixes.
+pub const DEPTH: &str = "depth";
+/// Clear-image net (multi-task variants only).
+pub const CLEAR: &str = "clear";
+/// Pose net.
+pub const POSE: &str = "pose";
+/// Discriminator.
+pub const DISC: &str = "disc";
+
+/// Standard names of torchvision weight files inside `--weights DIR` (as written by
+/// `scripts/convert_torchvision.py`).
+pub fn weight_file(dir: &Path, layers: usize) -> std::path::PathBuf {
+    dir.join(format!("resnet{layers}.safetensors"))
+}
+
+/// The depth module: the baseline's encoder-decoder or the multi-task module.
+pub enum DepthModule {
+    /// Encoder + depth decoder.
+    Plain(DepthNet),
+    /// Shared encoder + depth decoder + transmission decoder.
+    MultiTask(MultiTaskDepthNet),
+}
+
+/// Depth-module outputs at scales 0..3.
+pub struct DepthOutput {
+    /// Sigmoid disparities (N, 1, H/2^s, W/2^s).
+    pub disparities: Vec<Tensor>,
+    /// Transmissions (multi-task only).
+    pub transmissions: Option<Vec<Tensor>>,
+}
+
+impl DepthModule {
+    /// Full training-time forward (transmissions too when multi-task).
+    pub fn forward_t(&self, images: &Tensor, train: bool) -> Result<DepthOutput> {
+        Ok(match self {
+            DepthModule::Plain(n) => DepthOutput {
+                disparities: n.forward_t(images, train)?,
+                transmissions: None,
+            },
+            DepthModule::MultiTask(n) => {
+                let o = n.forward_t(images, train)?;
+                DepthOutput {
+                    disparities: o.disparities,
+                    transmissions: Some(o.transmissions),
+                }
+            }
+        })
+    }
+
+    /// Test-time forward: disparities only (the transmission decoder is not run).
+    pub fn disparities(&self, images: &Tensor) -> Result<Vec<Tensor>> {
+        Ok(match self {
+            DepthModule::Plain(n) => n.forward_t(images, false)?,
+            DepthModule::MultiTask(n) => n.disparities_t(images, false)?,
+        })
+    }
+}
+
+/// The forward-half networks used at test time: depth and pose.
+pub struct InferenceNets {
+    /// Depth variables.
+    pub depth_vs: VarStore,
+    /// Depth module.
+    pub depth: DepthModule,
+    /// Pose variables.
+    pub pose_vs: VarStore,
+    /// Pose network.
+    pub pose: PoseNet,
+}
+
+/// Every network of a training run.
+pub struct Networks {
+    /// Depth and pose (the forward half; also used by the backward half, which shares the generator).
+    pub generator: InferenceNets,
+    /// Clear-image net and its variables (multi-task variants).
+    pub clear: Option<(VarStore, ClearImageNet)>,
+    /// Discriminator and its variables (when any GAN term is on).
+    pub disc: Option<(VarStore, Discriminator)>,
+    /// Frozen VGG-16 for L_per (robust variants).
+    pub vgg: Option<(VarStore, Vgg16Features)>,
+    /// What each network was initialised from, for the log and report.
+    pub init: Vec<(String, String)>,
+}
+
+fn encdec(cfg: &TrainConfig, layers: usize) -> Result<EncoderDecoderConfig> {
+    let m = &cfg.model;
+    let channels: [i64; 5] = m
+        .decoder_channels
+        .clone()
+        .try_into()
+        .map_err(|_| anyhow::anyhow!("model.decoder_channels needs 5 entries"))?;
+    Ok(EncoderDecoderConfig {
+        encoder: EncoderConfig {
+            layers,
+            in_frames: 1,
+            base_width: m.encoder_width,
+        },
+        decoder: DecoderConfig {
+            channels,
+            out_channels: 1,
+            use_skips: true,
+        },
+    })
+}
+
+/// Pose-net configuration of a config.
+pub fn pose_config(cfg: &TrainConfig) -> Result<PoseNetConfig> {
+    let m = &cfg.model;
+    let dec = encdec(cfg, m.pose_layers)?.decoder;
+    Ok(PoseNetConfig {
+        encoder: EncoderConfig {
+            layers: m.pose_layers,
+            in_frames: 2,
+            base_width: m.encoder_width,
+        },
+        feature_dim: m.pose_feature,
+        dropout: m.dropout,
+        lstm_hidden: m.lstm_hidden,
+        lstm_layers: m.lstm_layers,
+        predict_masks: cfg.method.explainability_mask,
+        mask_decoder: dec,
+        pose_scale: POSE_SCALE,
+    })
+}
+
+fn describe(init: &WeightsInit) -> String {
+    match init {
+        WeightsInit::Random => "random initialisation".to_string(),
+        WeightsInit::Loaded(r) => format!("pretrained ({} tensors loaded)", r.loaded.len()),
+    }
+}
+
+/// Loads an encoder's torchvision ResNet file from `weights` when the architecture matches
+/// (torchvision width 64); otherwise keeps the random initialisation and says why.
+fn init_encoder(
+    vs: &mut VarStore,
+    weights: Option<&Path>,
+    layers: usize,
+    width: i64,
+    net: &str,
+) -> Result<String> {
+    let file = weights.map(|d| weight_file(d, layers));
+    match file {
+        Some(f) if f.is_file() && width == 64 => {
+            let init = load_or_random(
+                vs,
+                Some(&f),
+                net,
+                &LoadOptions::torchvision_encoder("encoder."),
+            )
+            .with_context(|| format!("loading {} into {net}", f.display()))?;
+            Ok(format!("encoder {}", describe(&init)))
+        }
+        Some(f) if f.is_file() => Ok(format!(
+            "random initialisation (encoder width {width} differs from torchvision's 64; {} not used)",
+            f.display()
+        )),
+        Some(f) => Ok(format!("random initialisation ({} not found)", f.display())),
+        None => Ok("random initialisation (no --weights given)".to_string()),
+    }
+}
+
+impl InferenceNets {
+    /// Builds depth and pose for `cfg` on `device` (random initialisation; load a checkpoint after).
+    pub fn new(cfg: &TrainConfig, device: Device) -> Result<Self> {
+        let depth_vs = VarStore::new(device);
+        let ed = encdec(cfg, cfg.model.depth_layers)?;
+        let depth = if cfg.method.multitask_depth {
+            DepthModule::MultiTask(MultiTaskDepthNet::new(&depth_vs.root(), &ed)?)
+        } else {
+            DepthModule::Plain(DepthNet::new(&depth_vs.root(), &ed)?)
+        };
+        let pose_vs = VarStore::new(device);
+        let pose = PoseNet::new(&pose_vs.root(), &pose_config(cfg)?)?;
+        Ok(Self {
+            depth_vs,
+            depth,
+            pose_vs,
+            pose,
+        })
+    }
+
+    /// Loads the depth and pose files of a checkpoint folder (only these two: the test-time path
+    /// needs no clear-image net, discriminator or VGG).
+    pub fn load_checkpoint(&mut self, dir: &Path) -> Result<()> {
+        super::checkpoint::load_net(dir, DEPTH, &mut self.depth_vs)?;
+        super::checkpoint::load_net(dir, POSE, &mut self.pose_vs)?;
+        Ok(())
+    }
+}
+
+impl Networks {
+    /// Builds every network `cfg` enables. `seed` fixes the random initialisation; `weights` is the
+    /// `--weights DIR` of torchvision files (`resnet18/34/50.safetensors`, `vgg16.safetensors`).
+    pub fn new(
+        cfg: &TrainConfig,
+        device: Device,
+        seed: u64,
+        weights: Option<&Path>,
+    ) -> Result<Self> {
+        tch::manual_seed(seed as i64);
+        let mut generator = InferenceNets::new(cfg, device)?;
+        let m = &cfg.model;
+        let mut init = Vec::new();
+        init.push((
+            DEPTH.to_string(),
+            init_encoder(
+                &mut generator.depth_vs,
+                weights,
+                m.depth_layers,
+                m.encoder_width,
+                DEPTH,
+            )?,
+        ));
+        init.push((
+            POSE.to_string(),
+            init_encoder(
+                &mut generator.pose_vs,
+                weights,
+                m.pose_layers,
+                m.encoder_width,
+                POSE,
+            )?,
+        ));
+        let clear = if cfg.method.multitask_depth {
+            let mut vs = VarStore::new(device);
+            let net = ClearImageNet::new(&vs.root(), &encdec(cfg, m.clear_layers)?)?;
+            init.push((
+                CLEAR.to_string(),
+                init_encoder(&mut vs, weights, m.clear_layers, m.encoder_width, CLEAR)?,
+            ));
+            Some((vs, net))
+        } else {
+            None
+        };
+        let disc = if cfg.method.forward_gan || cfg.method.backward_half {
+            let vs = VarStore::new(device);
+            let dc = DiscriminatorConfig {
+                base_width: m.disc_width,
+                max_width: m.disc_max_width,
+                num_layers: m.disc_layers,
+                leaky_slope: LEAKY_SLOPE,
+            };
+            let net = Discriminator::new(&vs.root(), &dc)?;
+            init.push((
+                DISC.to_string(),
+                "random initialisation (GANVO-style discriminator)".to_string(),
+            ));
+            Some((vs, net))
+        } else {
+            None
+        };
+        let vgg = if cfg.method.robust_losses && cfg.loss.perceptual > 0.0 {
+            let mut vs = VarStore::new(device);
+            let net = Vgg16Features::new(
+                &vs.root(),
+                &VggConfig {
+                    output_layer: cfg.loss.vgg_layer,
+                    base_width: m.vgg_width,
+                },
+            )?;
+            let file = if !cfg.loss.vgg_weights.is_empty() {
+                Some(std::path::PathBuf::from(&cfg.loss.vgg_weights))
+            } else {
+                weights
+                    .map(|d| d.join("vgg16.safetensors"))
+                    .filter(|f| f.is_file())
+            };
+            let how = match file {
+                Some(f) if m.vgg_width == 64 => {
+                    let opts = LoadOptions {
+                        store_prefix: "features.".into(),
+                        file_prefix: "features.".into(),
+                        strict: true,
+                        expand_input_channels: vec![],
+                    };
+                    let r = load_or_random(&mut vs, Some(&f), "vgg16", &opts)
+                        .with_context(|| format!("loading VGG-16 weights {}", f.display()))?;
+                    describe(&r)
+                }
+                Some(f) => format!(
+                    "random initialisation (vgg_width {} != 64; {} not used)",
+                    m.vgg_width,
+                    f.display()
+                ),
+                None => {
+                    "random initialisation (no VGG-16 weights given): L_per uses random features"
+                        .to_string()
+                }
+            };
+            vs.freeze();
+            init.push(("vgg16".to_string(), how));
+            Some((vs, net))
+        } else {
+            None
+        };
+        Ok(Self {
+            generator,
+            clear,
+            disc,
+            vgg,
+            init,
+        })
+    }
+
+    /// The generator's networks (name, store) in checkpoint order.
+    pub fn generator_stores(&self) -> Vec<(&'static str, &VarStore)> {
+        let mut v = vec![
+            (DEPTH, &self.generator.depth_vs),
+            (POSE, &self.generator.pose_vs),
+        ];
+        if let Some((vs, _)) = &self.clear {
+            v.push((CLEAR, vs));
+        }
+        v
+    }
+
+    /// Every saved network (generator then discriminator).
+    pub fn all_stores(&self) -> Vec<(&'static str, &VarStore)> {
+        let mut v = self.generator_stores();
+        if let Some((vs, _)) = &self.disc {
+            v.push((DISC, vs));
+        }
+        v
+    }
+
+    /// Loads every network of a checkpoint folder.
+    pub fn load_checkpoint(&mut self, dir: &Path) -> Result<()> {
+        self.generator.load_checkpoint(dir)?;
+        if let Some((vs, _)) = &mut self.clear {
+            super::checkpoint::load_net(dir, CLEAR, vs)?;
+        }
+        if let Some((vs, _)) = &mut self.disc {
+            super::checkpoint::load_net(dir, DISC, vs)?;
+        }
+        Ok(())
+    }
+}

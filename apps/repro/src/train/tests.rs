@@ -1,0 +1,333 @@
+//! Trainer tests on tiny inputs: one step of every variant, an overfitting run, exact resume, and
+//! evaluation of a few-step checkpoint.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use tch::{Device, Tensor};
+
+use super::config::TrainConfig;
+use super::cycle::Batch;
+use super::data::SnippetDataset;
+use super::{TrainArgs, Trainer};
+use crate::synth::{ImageSize, WorldConfig, generate_world};
+
+fn configs_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs")
+}
+
+/// A variant's config shrunk to the demo's tiny nets on 64x64 inputs, batch 2.
+fn tiny(variant: &str) -> TrainConfig {
+    let mut cfg = TrainConfig::load(&configs_dir().join(format!("{variant}.toml"))).unwrap();
+    let demo = TrainConfig::load(&configs_dir().join("demo.toml")).unwrap();
+    cfg.model = demo.model.clone();
+    cfg.data.height = 64;
+    cfg.data.width = 64;
+    cfg.data.batch_size = 2;
+    cfg.data.augment = false;
+    cfg.data.train_sequences = vec!["00".into()];
+    cfg.data.test_sequences = vec!["01".into()];
+    cfg.run.device = "cpu".into();
+    cfg.run.steps = 2;
+    cfg.run.checkpoint_every = 1;
+    cfg.run.log_every = 1;
+    cfg.run.sample_every = 1;
+    cfg
+}
+
+/// libtorch's dropout draws from one process-wide generator that the trainer re-seeds every step:
+/// tests that train hold this lock so that parallel tests do not interleave their draws.
+static TORCH_RNG: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn rng_lock() -> std::sync::MutexGuard<'static, ()> {
+    TORCH_RNG.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+fn world(dir: &Path) -> PathBuf {
+    let root = dir.join("world");
+    let wc = WorldConfig {
+        sequences: 2,
+        frames: 10,
+        size: ImageSize {
+            height: 64,
+            width: 64,
+        },
+        beta: 0.02,
+        seed: 3,
+        right: false,
+        illumination: true,
+    };
+    generate_world(&wc, &root, false).unwrap();
+    root
+}
+
+fn snapshot(stores: &[(&'static str, &tch::nn::VarStore)]) -> BTreeMap<String, Tensor> {
+    let mut out = BTreeMap::new();
+    for (net, vs) in stores {
+        for (name, t) in vs.variables() {
+            if t.requires_grad() {
+                out.insert(format!("{net}/{name}"), t.detach().copy());
+            }
+        }
+    }
+    out
+}
+
+fn world_batch(root: &Path, cfg: &TrainConfig, step: u64) -> Batch {
+    let mut ds = SnippetDataset::open(cfg, root).unwrap();
+    ds.batch(step).unwrap()
+}
+
+#[test]
+fn one_step_of_every_variant_updates_every_network_and_both_optimisers() {
+    let _guard = rng_lock();
+    let dir = tempfile::tempdir().unwrap();
+    let root = world(dir.path());
+    for variant in ["baseline", "cycle", "robust", "multitask", "complete"] {
+        let cfg = tiny(variant);
+        let mut t = Trainer::new(&cfg, Device::Cpu, None).unwrap();
+        let before = snapshot(&t.nets.all_stores());
+        let batch = world_batch(&root, &cfg, 0);
+        let (losses, _) = t.train_step(&batch).unwrap();
+        for (k, v) in &losses.values {
+            assert!(v.is_finite(), "{variant}: {k} = {v}");
+        }
+        // The terms the variant enables, and only those.
+        let has = |k: &str| losses.values.contains_key(k);
+        assert!(
+            has("photometric") && has("smoothness") && has("gan") && has("d_loss"),
+            "{variant}"
+        );
+        assert_eq!(has("cycle"), cfg.method.backward_half, "{variant}");
+        assert_eq!(
+            has("gradient") && has("perceptual"),
+            cfg.method.robust_losses,
+            "{variant}"
+        );
+        assert_eq!(
+            has("rec") && has("aux"),
+            cfg.method.multitask_depth,
+            "{variant}"
+        );
+        // Both optimisers stepped once.
+        assert_eq!(t.adam_g.step_count(), 1, "{variant}");
+        assert_eq!(
+            t.adam_d.as_ref().map(|a| a.step_count()),
+            Some(1),
+            "{variant}"
+        );
+        // Every network's parameters moved.
+        let after = snapshot(&t.nets.all_stores());
+        let mut per_net: BTreeMap<String, (usize, usize, Vec<String>)> = BTreeMap::new();
+        for (name, b) in &before {
+            let a = &after[name];
+            let net = name.split('/').next().unwrap().to_string();
+            let e = per_net.entry(net).or_default();
+            e.0 += 1;
+            if (a - b).abs().max().double_value(&[]) > 0.0 {
+                e.1 += 1;
+            } else {
+                e.2.push(name.clone());
+            }
+        }
+        let expected: Vec<&str> = if cfg.method.multitask_depth {
+            vec!["clear", "depth", "disc", "pose"]
+        } else {
+            vec!["depth", "disc", "pose"]
+        };
+        assert_eq!(
+            per_net.keys().map(String::as_str).collect::<Vec<_>>(),
+            expected,
+            "{variant}"
+        );
+        for (net, (total, changed, unchanged)) in &per_net {
+            assert_eq!(changed, total, "{variant}: {net}: unchanged {unchanged:?}");
+        }
+        // The backward half runs exactly when configured.
+        let scales = cfg.model.scales;
+        if cfg.method.backward_half {
+            assert_eq!(
+                (t.calls.backward_pose, t.calls.backward_warp),
+                (1, scales),
+                "{variant}"
+            );
+        } else {
+            assert_eq!(
+                (t.calls.backward_pose, t.calls.backward_warp),
+                (0, 0),
+                "{variant}"
+            );
+        }
+    }
+}
+
+#[test]
+fn overfitting_one_snippet_lowers_the_photometric_loss() {
+    let _guard = rng_lock();
+    let dir = tempfile::tempdir().unwrap();
+    let root = world(dir.path());
+    // Plain photometric signal: no explainability mask (it scales the term it weights) and no GAN.
+    let mut cfg = tiny("baseline");
+    cfg.data.batch_size = 1;
+    cfg.optim.lr = 1e-3;
+    cfg.method.explainability_mask = false;
+    cfg.loss.gan = 0.0;
+    let batch = world_batch(&root, &cfg, 0);
+    let mut t = Trainer::new(&cfg, Device::Cpu, None).unwrap();
+    let mut history = Vec::new();
+    for _ in 0..100 {
+        let (l, _) = t.train_step(&batch).unwrap();
+        history.push(l.values["photometric_fwd"]);
+    }
+    let first: f64 = history[..5].iter().sum::<f64>() / 5.0;
+    let last: f64 = history[95..].iter().sum::<f64>() / 5.0;
+    assert!(
+        last < 0.7 * first,
+        "photometric loss {first:.4} -> {last:.4}: {history:?}"
+    );
+}
+
+#[test]
+fn resume_from_a_checkpoint_gives_the_same_next_step_losses() {
+    let _guard = rng_lock();
+    let dir = tempfile::tempdir().unwrap();
+    let root = world(dir.path());
+    let mut cfg = tiny("complete");
+    cfg.data.augment = true; // augmentation is seeded per step, so it must resume exactly too
+    let mut ds = SnippetDataset::open(&cfg, &root).unwrap();
+    let batches: Vec<Batch> = (0..4).map(|s| ds.batch(s).unwrap()).collect();
+    // Uninterrupted.
+    let mut a = Trainer::new(&cfg, Device::Cpu, None).unwrap();
+    let mut straight = Vec::new();
+    for b in &batches {
+        straight.push(a.train_step(b).unwrap().0.values);
+    }
+    // Two steps, checkpoint, fresh process state, resume, two more.
+    let ckpt = dir.path().join("ckpt");
+    let mut b1 = Trainer::new(&cfg, Device::Cpu, None).unwrap();
+    let mut last = None;
+    for b in &batches[..2] {
+        last = Some(b1.train_step(b).unwrap().0);
+    }
+    b1.save(&ckpt, last.as_ref().unwrap()).unwrap();
+    drop(b1);
+    tch::manual_seed(12345); // a different global RNG state must not matter
+    let mut b2 = Trainer::new(&cfg, Device::Cpu, None).unwrap();
+    assert_eq!(b2.resume(&ckpt).unwrap(), Some(2));
+    for (i, b) in batches[2..].iter().enumerate() {
+        let got = b2.train_step(b).unwrap().0.values;
+        let want = &straight[2 + i];
+        assert_eq!(
+            got.keys().collect::<Vec<_>>(),
+            want.keys().collect::<Vec<_>>()
+        );
+        for (k, v) in want {
+            let g = got[k];
+            assert!(
+                (g - v).abs() <= 1e-6 * v.abs().max(1e-6),
+                "step {}: {k}: resumed {g} vs straight {v}",
+                3 + i
+            );
+        }
+    }
+    // The data source itself is step-deterministic.
+    let mut ds2 = SnippetDataset::open(&cfg, &root).unwrap();
+    let again = ds2.batch(3).unwrap();
+    assert_eq!(
+        (&again.frames - &batches[3].frames)
+            .abs()
+            .max()
+            .double_value(&[]),
+        0.0
+    );
+}
+
+#[test]
+fn eval_of_a_few_step_checkpoint_writes_well_formed_files_and_metrics() {
+    let _guard = rng_lock();
+    let dir = tempfile::tempdir().unwrap();
+    let root = world(dir.path());
+    let cfg = tiny("complete");
+    let cfg_path = dir.path().join("tiny.toml");
+    std::fs::write(&cfg_path, cfg.to_toml_string().unwrap()).unwrap();
+    let run = dir.path().join("run");
+    let args = TrainArgs {
+        config: cfg_path,
+        data: Some(root.clone()),
+        out: Some(run.clone()),
+        device: Some("cpu".into()),
+        steps: Some(2),
+        epochs: None,
+        resume: false,
+        weights: None,
+        seed: None,
+        quiet: true,
+    };
+    let summary = super::run(&args).unwrap();
+    assert_eq!(summary.steps, 2);
+    for f in [
+        "config.toml",
+        "log.jsonl",
+        "checkpoints/latest.json",
+        "plots/training_curves.png",
+        "plots/training_curves.svg",
+    ] {
+        assert!(run.join(f).is_file(), "{f}");
+    }
+    assert!(
+        run.join("samples/step-00000002/synthesised_fwd.png")
+            .is_file()
+    );
+    assert!(run.join("samples/step-00000002/transmission.png").is_file());
+    let log = super::rundir::read_jsonl(&run.join("log.jsonl")).unwrap();
+    assert_eq!(log.iter().filter(|v| v.get("losses").is_some()).count(), 2);
+    assert!(log[0]["init"].to_string().contains("random initialisation"));
+
+    // The test-time path needs only the depth and pose files of the checkpoint.
+    let latest = super::checkpoint::latest(&run.join("checkpoints"))
+        .unwrap()
+        .unwrap()
+        .0;
+    std::fs::remove_file(latest.join("clear.safetensors")).unwrap();
+    std::fs::remove_file(latest.join("disc.safetensors")).unwrap();
+    let model = crate::eval::Model::open(&run, Device::Cpu).unwrap();
+    assert_eq!(model.step, 2);
+
+    let out = dir.path().join("eval");
+    let opts =
+        crate::eval::depth_options(&model.cfg, Some(&root), "synthetic", 50.0, None, 1).unwrap();
+    let d = crate::eval::eval_depth(&model, &opts, &out).unwrap();
+    assert_eq!(d.count, 10);
+    assert!(d.abs_rel.is_finite() && d.abs_rel > 0.0 && d.rmse > 0.0);
+    assert!((0.0..=1.0).contains(&d.a1) && d.a1 <= d.a2 && d.a2 <= d.a3);
+    let pngs = crate::eval::seq::list_files(&out.join("depth/01"), "png").unwrap();
+    assert_eq!(pngs.len(), 10);
+    let png = fogvo_metrics::depth::read_depth_png(&pngs[0]).unwrap();
+    assert_eq!((png.width(), png.height()), (64, 64));
+
+    let p = crate::eval::eval_pose_sequence(&model, &root, "01", &out.join("pose")).unwrap();
+    assert_eq!(p.ate.count, 10 - 4);
+    assert!(p.ate.mean.is_finite() && p.ate.mean >= 0.0 && p.ate.std >= 0.0);
+    let snippets = crate::eval::seq::list_files(&out.join("pose/01/pred_snippets"), "txt").unwrap();
+    assert_eq!(snippets.len(), 6);
+    let text = std::fs::read_to_string(&snippets[0]).unwrap();
+    assert_eq!(text.lines().count(), 5);
+    assert!(text.lines().all(|l| l.split_whitespace().count() == 8));
+    let traj = fogvo_metrics::poses::read_kitti_poses(&out.join("pose/01.txt")).unwrap();
+    assert_eq!(traj.len(), 10);
+    assert_eq!(p.positions.len(), 10);
+
+    // The trivial baselines are scored on the same frames.
+    let rm =
+        crate::eval::eval_row_mean_depth(&root, &["00".to_string()], "image_2", &opts).unwrap();
+    assert_eq!(rm.count, 10);
+    let cv = crate::eval::eval_constant_velocity(
+        &root,
+        &["00".to_string()],
+        "image_2",
+        "01",
+        &out.join("cv"),
+    )
+    .unwrap();
+    assert_eq!(cv.ate.count, 6);
+}
