@@ -14,26 +14,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::train::rundir::write_atomic;
 
-/// The seven depth metrics (keys as `fogvo-eval eval-depth --json`).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct DepthScores {
-    /// mean |gt - pred| / gt.
-    pub abs_rel: f64,
-    /// mean (gt - pred)^2 / gt.
-    pub sq_rel: f64,
-    /// sqrt(mean (gt - pred)^2), metres.
-    pub rmse: f64,
-    /// sqrt(mean (log gt - log pred)^2).
-    pub rmse_log: f64,
-    /// fraction with max(gt/pred, pred/gt) < 1.25.
-    pub a1: f64,
-    /// ... < 1.25^2.
-    pub a2: f64,
-    /// ... < 1.25^3.
-    pub a3: f64,
-    /// Number of images averaged.
-    pub count: usize,
-}
+/// The seven depth metrics and the image count (keys as `fogvo-eval eval-depth --json`).
+pub type DepthScores = fogvo_metrics::depth::DepthSummary;
 
 /// Snippet ATE of one sequence (metres, SfMLearner definition).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -240,11 +222,13 @@ fn f3(x: f64) -> String {
 
 fn depth_cells(d: &Outcome<DepthScores>) -> String {
     match d {
-        Outcome::Ok(s) => [s.abs_rel, s.sq_rel, s.rmse, s.rmse_log, s.a1, s.a2, s.a3]
-            .iter()
-            .map(|v| f3(*v))
-            .collect::<Vec<_>>()
-            .join(" | "),
+        Outcome::Ok(DepthScores { errors: e, .. }) => {
+            [e.abs_rel, e.sq_rel, e.rmse, e.rmse_log, e.a1, e.a2, e.a3]
+                .iter()
+                .map(|v| f3(*v))
+                .collect::<Vec<_>>()
+                .join(" | ")
+        }
         Outcome::Failed(why) => {
             let mut cells = vec![format!(
                 "failed: {}",
@@ -477,13 +461,15 @@ mod tests {
 
     fn scores(x: f64) -> DepthScores {
         DepthScores {
-            abs_rel: x,
-            sq_rel: 1.0,
-            rmse: 2.0,
-            rmse_log: 0.3,
-            a1: 0.5,
-            a2: 0.6,
-            a3: 0.7,
+            errors: fogvo_metrics::depth::DepthErrors {
+                abs_rel: x,
+                sq_rel: 1.0,
+                rmse: 2.0,
+                rmse_log: 0.3,
+                a1: 0.5,
+                a2: 0.6,
+                a3: 0.7,
+            },
             count: 3,
         }
     }

@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 
 use image::{ImageBuffer, Luma};
 use rayon::prelude::*;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::snippets::list_files;
 use crate::{MetricsError, Result, write_atomic};
@@ -179,7 +179,7 @@ impl Default for DepthEvalConfig {
 }
 
 /// The seven depth errors of one image or their mean over images.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct DepthErrors {
     /// Mean absolute relative error.
     pub abs_rel: f64,
@@ -198,7 +198,7 @@ pub struct DepthErrors {
 }
 
 /// Mean errors over a set of images (the JSON keys of `eval-depth`).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct DepthSummary {
     /// The mean of the per-image errors.
     #[serde(flatten)]

@@ -241,21 +241,7 @@ pub fn eval_depth(model: &Model, o: &DepthEvalOptions, out: &Path) -> Result<Dep
             per_image.push(depth_errors(&gt, &pred, &cfg, &gt_path)?);
         }
     }
-    let s = mean_depth_errors(&per_image)?;
-    Ok(scores(&s.errors, s.count))
-}
-
-fn scores(e: &fogvo_metrics::depth::DepthErrors, count: usize) -> DepthScores {
-    DepthScores {
-        abs_rel: e.abs_rel,
-        sq_rel: e.sq_rel,
-        rmse: e.rmse,
-        rmse_log: e.rmse_log,
-        a1: e.a1,
-        a2: e.a2,
-        a3: e.a3,
-        count,
-    }
+    Ok(mean_depth_errors(&per_image)?)
 }
 
 /// The per-row-mean depth baseline: for each image row, the mean ground-truth depth of that row
@@ -332,8 +318,7 @@ pub fn eval_row_mean_depth(
             per_image.push(depth_errors(&gt, &pred, &cfg, &gt_path)?);
         }
     }
-    let s = mean_depth_errors(&per_image)?;
-    Ok(scores(&s.errors, s.count))
+    Ok(mean_depth_errors(&per_image)?)
 }
 
 /// What pose evaluation produced for one sequence.

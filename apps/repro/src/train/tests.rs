@@ -298,8 +298,12 @@ fn eval_of_a_few_step_checkpoint_writes_well_formed_files_and_metrics() {
         crate::eval::depth_options(&model.cfg, Some(&root), "synthetic", 50.0, None, 1).unwrap();
     let d = crate::eval::eval_depth(&model, &opts, &out).unwrap();
     assert_eq!(d.count, 10);
-    assert!(d.abs_rel.is_finite() && d.abs_rel > 0.0 && d.rmse > 0.0);
-    assert!((0.0..=1.0).contains(&d.a1) && d.a1 <= d.a2 && d.a2 <= d.a3);
+    assert!(d.errors.abs_rel.is_finite() && d.errors.abs_rel > 0.0 && d.errors.rmse > 0.0);
+    assert!(
+        (0.0..=1.0).contains(&d.errors.a1)
+            && d.errors.a1 <= d.errors.a2
+            && d.errors.a2 <= d.errors.a3
+    );
     let pngs = crate::eval::seq::list_files(&out.join("depth/01"), "png").unwrap();
     assert_eq!(pngs.len(), 10);
     let png = fogvo_metrics::depth::read_depth_png(&pngs[0]).unwrap();
