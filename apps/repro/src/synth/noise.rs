@@ -23,14 +23,22 @@ pub fn hash2(x: i32, y: i32, seed: u32) -> f32 {
     hash3(x, y, 0x51ed, seed)
 }
 
-/// `floor(x)` as an integer without a libm call (valid for |x| < 2^31).
+/// `1.5 * 2^23`: adding it to an `f32` of magnitude below `2^22` rounds it to the nearest integer, which
+/// then sits in the low mantissa bits.
+const ROUND_MAGIC: f32 = 12_582_912.0;
+/// Bit pattern of [`ROUND_MAGIC`].
+const ROUND_MAGIC_BITS: i32 = 0x4b40_0000;
+
+/// `floor(x)` as an integer without a libm call or a saturating float-to-int conversion (exact for
+/// |x| < 2^22 = 4,194,304; world coordinates times texture frequencies stay far below that): `r =
+/// round(x)` through [`ROUND_MAGIC`]'s bits, then `r - 1` where `r > x`.
 #[inline(always)]
 pub fn ifloor(x: f32) -> i32 {
-    let i = x as i32;
-    if (i as f32) > x { i - 1 } else { i }
+    let r = ((x + ROUND_MAGIC).to_bits() as i32).wrapping_sub(ROUND_MAGIC_BITS);
+    r - i32::from((r as f32) > x)
 }
 
-/// `floor` without a libm call, as a method (valid for |x| < 2^31).
+/// `floor` without a libm call, as a method (exact for |x| < 2^22).
 pub trait FastFloor {
     /// `floor(self)`.
     fn ffloor(self) -> Self;
@@ -49,7 +57,7 @@ fn smooth(t: f32) -> f32 {
 }
 
 /// 2-D value noise in [0, 1) with unit lattice spacing.
-#[inline]
+#[inline(always)]
 pub fn value2(x: f32, y: f32, seed: u32) -> f32 {
     let (ix, iy) = (ifloor(x), ifloor(y));
     let (fx, fy) = (ix as f32, iy as f32);
@@ -64,7 +72,7 @@ pub fn value2(x: f32, y: f32, seed: u32) -> f32 {
 }
 
 /// 3-D value noise in [0, 1) with unit lattice spacing.
-#[inline]
+#[inline(always)]
 pub fn value3(x: f32, y: f32, z: f32, seed: u32) -> f32 {
     let (ix, iy, iz) = (ifloor(x), ifloor(y), ifloor(z));
     let (fx, fy, fz) = (ix as f32, iy as f32, iz as f32);
@@ -109,6 +117,40 @@ mod tests {
         let mean: f32 = (0..1000).map(|i| hash2(i, 3 * i, 1)).sum::<f32>() / 1000.0;
         assert!((mean - 0.5).abs() < 0.05, "hash mean {mean}");
         assert_ne!(value2(0.5, 0.5, 1), value2(0.5, 0.5, 2));
+    }
+
+    #[test]
+    fn ifloor_matches_floor() {
+        let mut vals = vec![
+            0.0f32,
+            -0.0,
+            0.5,
+            -0.5,
+            1.5,
+            -1.5,
+            2.5,
+            -2.5,
+            4_194_303.5,
+            -4_194_303.5,
+        ];
+        vals.extend((-20_000..20_000).map(|i| i as f32 * 0.0731 + 0.013));
+        vals.extend((-2000..2000).map(|i| i as f32));
+        vals.extend(
+            (0..200).map(|i| (i as f32 * 20_971.4).copysign(if i % 2 == 0 { 1.0 } else { -1.0 })),
+        );
+        for x in vals {
+            for y in [
+                x,
+                f32::from_bits(x.to_bits() + 1),
+                f32::from_bits(x.to_bits().wrapping_sub(1)),
+            ]
+            .into_iter()
+            .filter(|y| y.is_finite())
+            {
+                assert_eq!(ifloor(y), y.floor() as i32, "floor({y})");
+                assert_eq!(y.ffloor(), y.floor(), "ffloor({y})");
+            }
+        }
     }
 
     #[test]

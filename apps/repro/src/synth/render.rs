@@ -101,6 +101,8 @@ struct Scratch {
     centre_colour: Vec<[f32; 3]>,
     /// One row of lattice samples.
     lattice: Vec<[f32; 3]>,
+    /// The pixel columns `(u0, u1)` on either side of each lattice column.
+    cols: Vec<(usize, usize)>,
     /// Three rolling rows of the horizontal tent filter.
     horiz: Vec<[f32; 3]>,
 }
@@ -124,6 +126,7 @@ fn render_with(
         surf,
         centre_colour,
         lattice,
+        cols,
         horiz,
     } = scratch;
     surf.clear();
@@ -162,17 +165,18 @@ fn render_with(
     // horizontal-filter rows, and every second row completes an output row (no full-frame lattice).
     lattice.clear();
     lattice.resize(lw, [0.0; 3]);
+    cols.clear();
+    cols.extend((0..lw).map(|i| neighbours(i, w)));
     horiz.clear();
     horiz.resize(3 * w, [0.0; 3]);
     let mut rgb = vec![0.0f32; 3 * w * h];
     for j in 0..lh {
         let (v0, v1) = neighbours(j, h);
-        for (i, sample) in lattice.iter_mut().enumerate() {
+        for (i, (sample, &(u0, u1))) in lattice.iter_mut().zip(cols.iter()).enumerate() {
             if i % 2 == 1 && j % 2 == 1 {
-                *sample = centre_colour[((j - 1) / 2) * w + (i - 1) / 2];
+                *sample = centre_colour[v0 * w + u0];
                 continue;
             }
-            let (u0, u1) = neighbours(i, w);
             let s = surf[v0 * w + u0];
             let same = surf[v0 * w + u1] == s && surf[v1 * w + u0] == s && surf[v1 * w + u1] == s;
             let d = dir(i as f32 * 0.5 - 0.5, j as f32 * 0.5 - 0.5);

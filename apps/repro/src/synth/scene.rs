@@ -10,7 +10,7 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
 use super::geom::Vec3;
-use super::noise::{FastFloor, fbm2, hash2, value2, value3};
+use super::noise::{FastFloor, fbm2, hash2, ifloor, value2, value3};
 
 /// Distance between parallel street centrelines (m).
 pub const BLOCK_PITCH: f32 = 60.0;
@@ -64,8 +64,10 @@ pub enum Material {
     Facade {
         wall: [f32; 3],
         window: [f32; 3],
-        storey: f32,
-        pitch: f32,
+        /// `1 / storey height` (1/m).
+        inv_storey: f32,
+        /// `1 / window pitch` (1/m).
+        inv_pitch: f32,
         win_w: f32,
         win_h: f32,
         style: FacadeStyle,
@@ -228,8 +230,8 @@ impl Scene {
         let nz = (((hi.1 - lo.1) / CELL_SIZE).ceil() as i32).max(1);
         let cell_of = |x: f32, z: f32| -> (i32, i32) {
             (
-                (((x - lo.0) / CELL_SIZE).ffloor() as i32).clamp(0, nx - 1),
-                (((z - lo.1) / CELL_SIZE).ffloor() as i32).clamp(0, nz - 1),
+                ifloor((x - lo.0) / CELL_SIZE).clamp(0, nx - 1),
+                ifloor((z - lo.1) / CELL_SIZE).clamp(0, nz - 1),
             )
         };
         let ncell = (nx * nz) as usize;
@@ -318,8 +320,8 @@ impl Scene {
         let inv = Vec3::new(1.0 / safe(d.x), 1.0 / safe(d.y), 1.0 / safe(d.z));
         let gx = (o.x - self.origin_x) / CELL_SIZE;
         let gz = (o.z - self.origin_z) / CELL_SIZE;
-        let mut ix = gx.ffloor() as i32;
-        let mut iz = gz.ffloor() as i32;
+        let mut ix = ifloor(gx);
+        let mut iz = ifloor(gz);
         if ix >= 0 && iz >= 0 && ix < self.nx && iz < self.nz {
             let step_x = if d.x >= 0.0 { 1 } else { -1 };
             let step_z = if d.z >= 0.0 { 1 } else { -1 };
@@ -628,8 +630,9 @@ fn sky(d: Vec3) -> [f32; 3] {
 /// Street-local coordinates of a ground point: `(along, lateral)` for the nearest street centreline, and
 /// whether the point lies where two carriageways cross (no lane markings there).
 fn street_coords(x: f32, z: f32) -> (f32, f32, bool) {
-    let dz = z - (z / BLOCK_PITCH + 0.5).ffloor() * BLOCK_PITCH; // lateral offset from an X-street
-    let dx = x - (x / BLOCK_PITCH + 0.5).ffloor() * BLOCK_PITCH; // lateral offset from a Z-street
+    const INV_PITCH: f32 = 1.0 / BLOCK_PITCH;
+    let dz = z - (z * INV_PITCH + 0.5).ffloor() * BLOCK_PITCH; // lateral offset from an X-street
+    let dx = x - (x * INV_PITCH + 0.5).ffloor() * BLOCK_PITCH; // lateral offset from a Z-street
     let crossing = dz.abs() < ROAD_HALF_WIDTH && dx.abs() < ROAD_HALF_WIDTH;
     if dz.abs() <= dx.abs() {
         (x, dz, crossing)
@@ -662,10 +665,11 @@ fn ground_albedo(x: f32, z: f32, seed: u32) -> [f32; 3] {
         [g, g, g * 0.97]
     } else if a < CORRIDOR_HALF_WIDTH {
         // Paving tiles: per-tile tone, grout lines, fine grain.
-        let (tu, tv) = (x / TILE, z / TILE);
+        const INV_TILE: f32 = 1.0 / TILE;
+        let (tu, tv) = (x * INV_TILE, z * INV_TILE);
         let (fu, fv) = (tu - tu.ffloor(), tv - tv.ffloor());
         let grout = fu < GROUT / TILE || fv < GROUT / TILE;
-        let tone = hash2(tu.ffloor() as i32, tv.ffloor() as i32, seed ^ 5);
+        let tone = hash2(ifloor(tu), ifloor(tv), seed ^ 5);
         let g = if grout {
             0.30
         } else {
@@ -700,8 +704,8 @@ fn object_albedo(prim: &Prim, p: Vec3, n: Vec3) -> [f32; 3] {
         Material::Facade {
             wall,
             window,
-            storey,
-            pitch,
+            inv_storey,
+            inv_pitch,
             win_w,
             win_h,
             style,
@@ -712,14 +716,14 @@ fn object_albedo(prim: &Prim, p: Vec3, n: Vec3) -> [f32; 3] {
                 let g = 0.25 + 0.2 * fbm2(p.x * 0.8, p.z * 0.8, seed);
                 return [g, g * 0.97, g * 0.95];
             }
-            let (cu, cv) = (h / pitch, height / storey);
+            let (cu, cv) = (h * inv_pitch, height * inv_storey);
             let (fu, fv) = (cu - cu.ffloor(), cv - cv.ffloor());
-            let floor = cv.ffloor() as i32;
+            let floor = ifloor(cv);
             let is_window = (fu - 0.5).abs() < win_w * 0.5 && (fv - 0.55).abs() < win_h * 0.5;
             let frame =
                 (fu - 0.5).abs() < win_w * 0.5 + 0.04 && (fv - 0.55).abs() < win_h * 0.5 + 0.04;
             if is_window && floor >= 0 {
-                let k = hash2(cu.ffloor() as i32, floor, seed);
+                let k = hash2(ifloor(cu), floor, seed);
                 let refl = 0.6 + 0.4 * value2(h * 1.5, height * 1.5, seed ^ 9);
                 let lit = if k > 0.85 { 1.8 } else { 1.0 };
                 return scale3(window, (0.6 + 0.6 * k) * refl * lit);
@@ -734,23 +738,24 @@ fn object_albedo(prim: &Prim, p: Vec3, n: Vec3) -> [f32; 3] {
             let tex = match style {
                 FacadeStyle::Plaster => 0.78 + 0.34 * fbm2(h * 1.3, height * 1.3, seed ^ 10),
                 FacadeStyle::Brick => {
-                    let row = (height / 0.25).ffloor();
-                    let off = if (row as i32) & 1 == 0 { 0.0 } else { 0.25 };
+                    let irow = ifloor(height * 4.0);
+                    let row = irow as f32;
+                    let off = if irow & 1 == 0 { 0.0 } else { 0.25 };
                     let bu = (h + off) / 0.5;
                     let mortar = (bu - bu.ffloor()) < 0.08 || (height / 0.25 - row) < 0.15;
                     if mortar {
                         0.65
                     } else {
-                        0.85 + 0.3 * hash2(bu.ffloor() as i32, row as i32, seed ^ 11)
+                        0.85 + 0.3 * hash2(ifloor(bu), irow, seed ^ 11)
                     }
                 }
                 FacadeStyle::Panels => {
-                    let (pu, pv) = (h / 1.5, height / 1.0);
+                    let (pu, pv) = (h * (1.0 / 1.5), height);
                     let joint = (pu - pu.ffloor()) < 0.03 || (pv - pv.ffloor()) < 0.04;
                     if joint {
                         0.6
                     } else {
-                        0.85 + 0.2 * hash2(pu.ffloor() as i32, pv.ffloor() as i32, seed ^ 12)
+                        0.85 + 0.2 * hash2(ifloor(pu), ifloor(pv), seed ^ 12)
                     }
                 }
             };
@@ -783,7 +788,7 @@ fn object_albedo(prim: &Prim, p: Vec3, n: Vec3) -> [f32; 3] {
             [g, g, g]
         }
         Material::Pole => {
-            let band = (height / 0.5).ffloor() as i32 & 1 == 0;
+            let band = ifloor(height * 2.0) & 1 == 0;
             let g = if band { 0.45 } else { 0.55 } + 0.1 * value2(h * 10.0, height * 4.0, 5);
             [g, g, g * 1.05]
         }
@@ -866,8 +871,8 @@ fn add_block(prims: &mut Vec<Prim>, bi: i32, bj: i32, rng: &mut ChaCha8Rng) {
                 material: Material::Facade {
                     wall: scale3(wall, jitter),
                     window: rand_colour(rng, [0.12, 0.15, 0.2], [0.25, 0.3, 0.4]),
-                    storey: rng.gen_range(2.8..3.6),
-                    pitch: rng.gen_range(2.2..3.8),
+                    inv_storey: 1.0 / rng.gen_range(2.8..3.6f32),
+                    inv_pitch: 1.0 / rng.gen_range(2.2..3.8f32),
                     win_w: rng.gen_range(0.35..0.7),
                     win_h: rng.gen_range(0.4..0.65),
                     style,
