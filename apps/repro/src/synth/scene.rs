@@ -534,85 +534,33 @@ fn hit_t(s: &Shape, o: Vec3, d: Vec3, inv: Vec3, t_max: f32) -> Option<f32> {
     }
 }
 
-/// Ray-shape intersection nearer than `t_max`: `(t, outward unit normal)`.
+/// Ray-shape intersection nearer than `t_max`: `(t, outward unit normal)`. The ray parameter is
+/// [`hit_t`]'s (so the traversal and the shading agree on it); the normal is derived from it.
 #[inline]
 fn intersect(s: &Shape, o: Vec3, d: Vec3, inv: Vec3, t_max: f32) -> Option<(f32, Vec3)> {
-    match *s {
+    let t = hit_t(s, o, d, inv, t_max)?;
+    let n = match *s {
         Shape::Cuboid { min, max } => {
-            let (mut t0x, mut t1x) = ((min.x - o.x) * inv.x, (max.x - o.x) * inv.x);
-            if t0x > t1x {
-                std::mem::swap(&mut t0x, &mut t1x);
-            }
-            let (mut t0y, mut t1y) = ((min.y - o.y) * inv.y, (max.y - o.y) * inv.y);
-            if t0y > t1y {
-                std::mem::swap(&mut t0y, &mut t1y);
-            }
-            let (mut t0z, mut t1z) = ((min.z - o.z) * inv.z, (max.z - o.z) * inv.z);
-            if t0z > t1z {
-                std::mem::swap(&mut t0z, &mut t1z);
-            }
-            let tn = fmax(fmax(t0x, t0y), t0z);
-            let tf = fmin(fmin(t1x, t1y), t1z);
-            if tn > tf || tn <= T_EPS || tn >= t_max {
-                return None;
-            }
-            let n = if tn == t0x {
+            // The entry face is the slab whose near plane gives `t`.
+            if t == fmin((min.x - o.x) * inv.x, (max.x - o.x) * inv.x) {
                 Vec3::new(-d.x.signum(), 0.0, 0.0)
-            } else if tn == t0y {
+            } else if t == fmin((min.y - o.y) * inv.y, (max.y - o.y) * inv.y) {
                 Vec3::new(0.0, -d.y.signum(), 0.0)
             } else {
                 Vec3::new(0.0, 0.0, -d.z.signum())
-            };
-            Some((tn, n))
+            }
         }
-        Shape::Cylinder {
-            cx,
-            cz,
-            r,
-            y_top,
-            y_bottom,
-        } => {
-            let (ox, oz) = (o.x - cx, o.z - cz);
-            let a = d.x * d.x + d.z * d.z;
-            if a < 1e-12 {
-                return None;
-            }
-            let b = ox * d.x + oz * d.z;
-            let c = ox * ox + oz * oz - r * r;
-            let disc = b * b - a * c;
-            if disc < 0.0 {
-                return None;
-            }
-            let t = (-b - disc.sqrt()) / a;
-            if t <= T_EPS || t >= t_max {
-                return None;
-            }
-            let y = o.y + t * d.y;
-            if y < y_top || y > y_bottom {
-                return None;
-            }
+        Shape::Cylinder { cx, cz, r, .. } => {
             let inv_r = 1.0 / r;
-            Some((
-                t,
-                Vec3::new((ox + t * d.x) * inv_r, 0.0, (oz + t * d.z) * inv_r),
-            ))
+            Vec3::new(
+                (o.x - cx + t * d.x) * inv_r,
+                0.0,
+                (o.z - cz + t * d.z) * inv_r,
+            )
         }
-        Shape::Sphere { c, r } => {
-            let oc = o - c;
-            let a = d.dot(d);
-            let b = oc.dot(d);
-            let cc = oc.dot(oc) - r * r;
-            let disc = b * b - a * cc;
-            if disc < 0.0 {
-                return None;
-            }
-            let t = (-b - disc.sqrt()) / a;
-            if t <= T_EPS || t >= t_max {
-                return None;
-            }
-            Some((t, (oc + d * t) * (1.0 / r)))
-        }
-    }
+        Shape::Sphere { c, r } => ((o - c) + d * t) * (1.0 / r),
+    };
+    Some((t, n))
 }
 
 /// Sky radiance: a smooth gradient from a pale horizon to a blue zenith (the only untextured surface).
