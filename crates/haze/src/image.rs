@@ -152,13 +152,7 @@ impl Plane {
                 });
             }
         };
-        let flat = t
-            .to_kind(Kind::Float)
-            .to_device(tch::Device::Cpu)
-            .contiguous()
-            .view([-1]);
-        let data = Vec::<f32>::try_from(&flat)?;
-        Self::new(w as usize, h as usize, data)
+        Self::new(w as usize, h as usize, cpu_f32_values(t)?)
     }
 }
 
@@ -348,13 +342,7 @@ impl PlanarRgb {
                 });
             }
         };
-        let flat = t
-            .to_kind(Kind::Float)
-            .to_device(tch::Device::Cpu)
-            .contiguous()
-            .view([-1]);
-        let data = Vec::<f32>::try_from(&flat)?;
-        Self::new(w as usize, h as usize, data)
+        Self::new(w as usize, h as usize, cpu_f32_values(t)?)
     }
 
     /// Errors unless this image is `width x height`.
@@ -376,4 +364,14 @@ impl PlanarRgb {
 /// `[0, 1]` float to a rounded, clamped 8-bit value.
 fn to_u8(v: f32) -> u8 {
     (v.clamp(0.0, 1.0) * U8_MAX).round() as u8
+}
+
+/// The values of `t` as contiguous row-major `f32` on the CPU (any device and float kind).
+fn cpu_f32_values(t: &Tensor) -> Result<Vec<f32>> {
+    let flat = t
+        .to_kind(Kind::Float)
+        .to_device(tch::Device::Cpu)
+        .contiguous()
+        .view([-1]);
+    Ok(Vec::<f32>::try_from(&flat)?)
 }
