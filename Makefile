@@ -63,17 +63,21 @@ demo: build
 	$(REPRO) ablation --configs configs --variants demo --data $(DEMO_DATA) --out $(DEMO_OUT) --device cpu --baselines --quiet
 	@echo "demo report: $(DEMO_OUT)/report.md"
 
-# `make reproduce-synthetic`: the five ablation variants (configs/{baseline,cycle,robust,multitask,complete}.toml,
-# the paper's network sizes) on the embedded world at 128x416; resumable. SYNTH_STEPS overrides the configs'
-# run.steps (e.g. `make reproduce-synthetic SYNTH_STEPS=2000`), DEVICE picks cpu/cuda/auto.
+# `make reproduce-synthetic`: the five ablation variants on the embedded world at 128x416 (data/synth,
+# 11 sequences x 300 frames); resumable (rerun to continue). On CPU (the default) every variant takes its
+# sizes and schedule from configs/synthetic-cpu.toml (small networks, 1500 steps) and only its [method]
+# from configs/<variant>.toml; PAPER=1 trains the paper-size networks of configs/<variant>.toml instead
+# (20000 steps; meant for a GPU, DEVICE=cuda). SYNTH_STEPS=N overrides the number of steps.
 SYNTH_DATA := data/synth
 SYNTH_OUT := runs/synthetic
 SYNTH_STEPS ?=
 DEVICE ?= auto
+PAPER ?=
+SYNTH_BASE := $(if $(PAPER),,--base configs/synthetic-cpu.toml)
 
 reproduce-synthetic: build
 	@test -f $(SYNTH_DATA)/manifest.json || $(REPRO) synth --out $(SYNTH_DATA) --sequences 11 --frames 300 --size 128x416
-	$(REPRO) ablation --configs configs --data $(SYNTH_DATA) --out $(SYNTH_OUT) --device $(DEVICE) --baselines --resume --quiet $(if $(SYNTH_STEPS),--steps $(SYNTH_STEPS))
+	$(REPRO) ablation --configs configs $(SYNTH_BASE) --data $(SYNTH_DATA) --out $(SYNTH_OUT) --device $(DEVICE) --baselines --resume --quiet $(if $(SYNTH_STEPS),--steps $(SYNTH_STEPS))
 	@echo "tables: $(SYNTH_OUT)/tables.md, report: $(SYNTH_OUT)/report.md"
 
 clean:

@@ -203,6 +203,7 @@ fn evaluate_run(
             variant: rec.variant.clone(),
             depth: Outcome::Failed(why.clone()),
             pose: Outcome::Failed(why),
+            trajectory: BTreeMap::new(),
         },
         poses: BTreeMap::new(),
         cfg: None,
@@ -261,6 +262,10 @@ fn evaluate_run(
                 Err(e) => Outcome::Failed(e),
             },
             pose,
+            trajectory: poses
+                .iter()
+                .filter_map(|(k, v)| v.trajectory.map(|t| (k.clone(), t)))
+                .collect(),
         },
         poses,
         step: model.step,
@@ -348,6 +353,7 @@ fn build_report(
             variant: "per-row-mean depth".into(),
             depth,
             pose: Outcome::NotApplicable,
+            trajectory: BTreeMap::new(),
         });
         let mut ates = BTreeMap::new();
         let mut err = None;
@@ -373,6 +379,10 @@ fn build_report(
                 Some(e) => Outcome::Failed(e),
                 None => Outcome::Ok(ates),
             },
+            trajectory: cv_poses
+                .iter()
+                .filter_map(|(k, v)| v.trajectory.map(|t| (k.clone(), t)))
+                .collect(),
         });
     }
     // Plots: trajectories per test sequence (Fig. 5), depth panel (Fig. 3/4), training curves.
@@ -576,6 +586,10 @@ fn build_report(
         let _ = writeln!(
             md,
             "\nBoth are scored with the same code and the same frames as the model. A model that learned something beats them; one that does not, does not.\n"
+        );
+        let _ = writeln!(
+            md,
+            "On the embedded world the camera speed changes slowly (periods of 25 to 160 frames) and turns are rare, so inside a 5-frame snippet the motion is almost constant: after the snippet's least-squares scale, constant velocity is a very strong snippet-ATE baseline. The full-trajectory table (7-DoF aligned ATE, frame-to-frame RPE) shows where it drifts.\n"
         );
     }
     if !plot_files.is_empty() {

@@ -49,7 +49,14 @@ pub struct VariantResult {
     pub depth: Outcome<DepthScores>,
     /// Snippet ATE per test sequence.
     pub pose: Outcome<BTreeMap<String, AteScore>>,
+    /// Full-trajectory metrics per test sequence (kitti-odom-eval's definitions after a 7-DoF
+    /// alignment), beyond the paper's tables; empty when not measured.
+    #[serde(default)]
+    pub trajectory: BTreeMap<String, TrajectoryMetrics>,
 }
+
+/// kitti-odom-eval's summary of a full trajectory.
+pub type TrajectoryMetrics = fogvo_metrics::odometry::TrajectoryMetrics;
 
 /// A row quoted from the paper.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -389,6 +396,8 @@ pub fn tables_markdown(inp: &TableInputs) -> String {
     };
     let _ = writeln!(md, "| Proposed complete method (measured here) | {row} |\n");
 
+    trajectory_table(&mut md, &ordered, &inp.extra, seqs);
+
     let _ = writeln!(
         md,
         "## For comparison: the paper's own Tables 1 and 3 (foggy KITTI, {QUOTED})\n"
@@ -410,6 +419,57 @@ pub fn tables_markdown(inp: &TableInputs) -> String {
         );
     }
     md
+}
+
+/// Beyond the paper: full test trajectories (chained from non-overlapping 5-frame windows) after a
+/// 7-DoF Umeyama alignment: ATE (RMSE of positions) and the mean frame-to-frame RPE, translation and
+/// rotation. Left out when no row has trajectory metrics.
+fn trajectory_table(
+    md: &mut String,
+    ordered: &[&VariantResult],
+    extra: &[VariantResult],
+    seqs: &[String],
+) {
+    let rows: Vec<(String, &VariantResult)> = ordered
+        .iter()
+        .map(|r| (label(&r.variant), *r))
+        .chain(
+            extra
+                .iter()
+                .filter(|r| r.pose != Outcome::NotApplicable)
+                .map(|r| (format!("{} (trivial baseline)", r.variant), r)),
+        )
+        .filter(|(_, r)| !r.trajectory.is_empty())
+        .collect();
+    if rows.is_empty() {
+        return;
+    }
+    let _ = writeln!(
+        md,
+        "## Beyond the paper: full test trajectories (7-DoF aligned; ATE RMSE, mean frame-to-frame RPE)\n"
+    );
+    let _ = write!(md, "| Method |");
+    for s in seqs {
+        let _ = write!(md, " {s}: ATE (m) | {s}: RPE (m) | {s}: RPE (deg) |");
+    }
+    let _ = write!(md, "\n|---|");
+    for _ in seqs {
+        md.push_str("---|---|---|");
+    }
+    md.push('\n');
+    for (name, r) in rows {
+        let _ = write!(md, "| {name} |");
+        for s in seqs {
+            match r.trajectory.get(s) {
+                Some(t) => {
+                    let _ = write!(md, " {:.3} | {:.4} | {:.4} |", t.ate_m, t.rpe_m, t.rpe_deg);
+                }
+                None => md.push_str(" - | - | - |"),
+            }
+        }
+        md.push('\n');
+    }
+    md.push('\n');
 }
 
 /// `tables.json`: the measured results plus the quoted rows, each marked.
@@ -494,11 +554,22 @@ mod tests {
                     variant: "complete".into(),
                     depth: Outcome::Ok(scores(0.111)),
                     pose: Outcome::Ok(pose),
+                    trajectory: BTreeMap::from([(
+                        "09".to_string(),
+                        TrajectoryMetrics {
+                            t_err_pct: None,
+                            r_err_deg_per_100m: None,
+                            ate_m: 1.25,
+                            rpe_m: 0.5,
+                            rpe_deg: 0.125,
+                        },
+                    )]),
                 },
                 VariantResult {
                     variant: "baseline".into(),
                     depth: Outcome::Failed("non-finite L_p at step 3".into()),
                     pose: Outcome::Failed("non-finite L_p at step 3".into()),
+                    trajectory: BTreeMap::new(),
                 },
             ],
             extra: vec![VariantResult {
@@ -512,6 +583,7 @@ mod tests {
                         count: 3,
                     },
                 )])),
+                trajectory: BTreeMap::new(),
             }],
         };
         let md = tables_markdown(&inp);
@@ -539,6 +611,19 @@ mod tests {
         assert!(md.contains("| 10 |") || md.contains("not evaluated"));
         assert!(md.contains(&format!("SfMLearner [16] ({QUOTED}) | 50m | 0.397")));
         assert!(md.contains(&format!("Zhan et al. [13] ({QUOTED}) | 0.027 ± 0.012")));
+        let traj = md
+            .split("## Beyond the paper: full test trajectories")
+            .nth(1)
+            .unwrap();
+        let traj = traj.split("## ").next().unwrap();
+        assert!(
+            traj.contains("| Proposed complete method | 1.250 | 0.5000 | 0.1250 | - | - | - |"),
+            "{traj}"
+        );
+        assert!(
+            !traj.contains("| Baseline |"),
+            "rows without trajectories are left out"
+        );
         let js = tables_json(&inp);
         assert_eq!(
             js["table1_table3_measured"][1]["depth"]["failed"],

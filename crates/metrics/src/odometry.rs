@@ -21,7 +21,7 @@
 //!    angle of `E`.
 
 use nalgebra::{Matrix4, Vector3};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::align::{Sim3, least_squares_scale, umeyama};
 use crate::poses::Trajectory;
@@ -75,7 +75,7 @@ impl std::fmt::Display for Alignment {
 }
 
 /// The five summary numbers of kitti-odom-eval (the JSON keys of `eval-traj`).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct TrajectoryMetrics {
     /// Mean translational error over all segments (%); `None` when the sequence has no 100 m segment.
     pub t_err_pct: Option<f64>,

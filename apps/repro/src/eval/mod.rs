@@ -3,6 +3,7 @@
 //! with fogvo-metrics (the same code as `fogvo-eval eval-depth` / `eval-snippets` / `eval-traj`).
 //! Also the two trivial baselines of the demo report: per-row-mean depth and constant-velocity pose.
 
+pub mod eigen;
 pub mod seq;
 
 use std::collections::BTreeMap;
@@ -416,8 +417,20 @@ fn score_pose(
     })
 }
 
-/// Pose evaluation of a model on one sequence: 5-frame snippets at every start (the pose net run on
-/// each 5-frame window) and a full trajectory chained from windows.
+/// The first frame of the `lw`-frame window whose motions give pair `j` (frame j -> j+1) of a chain
+/// that starts at frame `s0`, in a sequence of `n >= lw` frames:
+/// `min(s0 + floor((j - s0) / (lw - 1)) (lw - 1), n - lw)`; pair `j` is then the window's pair `j - start`.
+pub fn window_start(s0: usize, j: usize, lw: usize, n: usize) -> usize {
+    let step = lw - 1;
+    (s0 + (j - s0) / step * step).min(n - lw)
+}
+
+/// Pose evaluation of a model on one sequence: 5-frame snippets at every start and a full trajectory.
+///
+/// The pose network sees windows of its training snippet length `L` (`data.snippet_length`, at most 5):
+/// the motion of pair `j` (frame j -> j+1) inside a snippet starting at `s0` comes from the window that
+/// starts at `min(s0 + floor((j - s0) / (L-1)) (L-1), n - L)`, so a snippet is chained from consecutive
+/// `L`-frame windows (one window when `L = 5`). The full trajectory uses the same rule with `s0 = 0`.
 pub fn eval_pose_sequence(
     model: &Model,
     data: &Path,
@@ -431,21 +444,20 @@ pub fn eval_pose_sequence(
     if n < SNIPPET_LENGTH {
         bail!("sequence {name} has {n} frames, fewer than {SNIPPET_LENGTH}");
     }
-    let starts: Vec<usize> = (0..=n - SNIPPET_LENGTH).collect();
-    let motions = model.window_motions(&frames, &starts, SNIPPET_LENGTH)?;
-    let snippets: Vec<(usize, Vec<Matrix4<f64>>)> = starts
-        .iter()
-        .zip(&motions)
-        .map(|(&s, m)| (s, integrate(m)))
-        .collect();
-    // Full trajectory: pair j from the window starting at min(j - j % 4, n - 5).
-    let step = SNIPPET_LENGTH - 1;
-    let pair_motion: Vec<Matrix4<f64>> = (0..n - 1)
-        .map(|j| {
-            let s = (j - j % step).min(n - SNIPPET_LENGTH);
-            motions[s][j - s]
+    let lw = model.cfg.data.snippet_length.clamp(2, SNIPPET_LENGTH);
+    let starts: Vec<usize> = (0..=n - lw).collect();
+    let windows = model.window_motions(&frames, &starts, lw)?;
+    let pair = |s0: usize, j: usize| -> Matrix4<f64> {
+        let ws = window_start(s0, j, lw, n);
+        windows[ws][j - ws]
+    };
+    let snippets: Vec<(usize, Vec<Matrix4<f64>>)> = (0..=n - SNIPPET_LENGTH)
+        .map(|s0| {
+            let m: Vec<Matrix4<f64>> = (s0..s0 + SNIPPET_LENGTH - 1).map(|j| pair(s0, j)).collect();
+            (s0, integrate(&m))
         })
         .collect();
+    let pair_motion: Vec<Matrix4<f64>> = (0..n - 1).map(|j| pair(0, j)).collect();
     score_pose(&seq, &snippets, &integrate(&pair_motion), out)
 }
 
@@ -494,16 +506,40 @@ pub struct EvalDepthArgs {
     /// Run directory (config.toml + checkpoints/).
     #[arg(long)]
     pub run: PathBuf,
-    /// Data root (default: the run config's data.root).
+    /// Data root (default: the run config's data.root); for `--split eigen` the KITTI raw root
+    /// (required).
     #[arg(long)]
     pub data: Option<PathBuf>,
-    /// Which frames: `synthetic` / `odom-test` = the config's test sequences with depth/ ground truth.
+    /// Which frames: `synthetic`, `odom-test` or `eigen`.
+    ///
+    /// `synthetic` / `odom-test`: the config's test sequences (odometry layout) with `depth/`
+    /// ground-truth PNGs. `eigen`: the KITTI raw Eigen test split listed by `--split-file`, with
+    /// ground truth projected from the velodyne scans as monodepth2's `export_gt_depth.py`
+    /// (`DATE/DRIVE/velodyne_points/data/FRAME.bin`, `DATE/calib_cam_to_cam.txt`,
+    /// `DATE/calib_velo_to_cam.txt`; size `S_rect_02`), predictions written to
+    /// `OUT/depth/eigen/DATE/DRIVE/image_0X/FRAME.png`.
     #[arg(long, default_value = "synthetic")]
     pub split: String,
-    /// Depth cap in metres.
+    /// Split list for `--split eigen` (required there; not shipped with fogvo).
+    ///
+    /// monodepth2's `splits/eigen/test_files.txt` (697 lines), one frame per line:
+    /// `DATE/DRIVE FRAME SIDE`, e.g. `2011_09_26/2011_09_26_drive_0002_sync 69 l`; FRAME is the
+    /// frame index (`69` or `0000000069`, the file being `image_0X/data/0000000069.png`), SIDE `l`
+    /// (image_02, P_rect_02) or `r` (image_03, P_rect_03). Blank lines are skipped.
+    #[arg(long)]
+    pub split_file: Option<PathBuf>,
+    /// `--split eigen`: what a ground-truth pixel holds.
+    ///
+    /// `velodyne-x` (default): the point's velodyne forward coordinate, as monodepth2's
+    /// `export_gt_depth.py` (`vel_depth=True`) and the published Eigen tables; `camera-z`: the
+    /// projected camera depth (`vel_depth=False`, ~0.27 m smaller).
+    #[arg(long, value_enum, default_value = "velodyne-x")]
+    pub eigen_gt: eigen::GtDepthValue,
+    /// Depth cap in metres (the paper's tables: 50; the community's Eigen-split tables use 80).
     #[arg(long, default_value_t = 50.0)]
     pub cap: f64,
-    /// Evaluation crop (default: none for synthetic, garg for odom-test).
+    /// Evaluation crop: garg, eigen or none (default: none for synthetic, garg for odom-test and
+    /// eigen).
     #[arg(long)]
     pub crop: Option<String>,
     /// Use every n-th frame.
@@ -564,15 +600,18 @@ pub fn depth_options(
     crop: Option<&str>,
     every: usize,
 ) -> Result<DepthEvalOptions> {
-    let crop = match (crop, split) {
-        (Some(c), _) => parse_crop(c)?,
-        (None, "synthetic") => Crop::None,
-        (None, "odom-test") => Crop::Garg,
-        (None, "eigen") => bail!(
-            "--split eigen (KITTI raw Eigen split with velodyne ground truth) is not supported by repro eval; \
-             write ground-truth depth PNGs and use fogvo-eval eval-depth"
+    let default_crop = match split {
+        "synthetic" => Crop::None,
+        "odom-test" => Crop::Garg,
+        eigen::SPLIT_NAME => bail!(
+            "--split eigen reads a KITTI raw tree and a split file, not the config's sequences: \
+             use eigen::EigenOptions and eigen::eval_eigen (repro eval depth --split eigen --split-file FILE)"
         ),
-        (None, other) => bail!("--split {other}: expected synthetic or odom-test"),
+        other => bail!("--split {other}: expected synthetic, odom-test or eigen"),
+    };
+    let crop = match crop {
+        Some(c) => parse_crop(c)?,
+        None => default_crop,
     };
     Ok(DepthEvalOptions {
         data: data
@@ -589,17 +628,34 @@ pub fn depth_options(
 pub fn run(cmd: &EvalCommand) -> Result<()> {
     match cmd {
         EvalCommand::Depth(a) => {
+            let eigen_options = if a.split == eigen::SPLIT_NAME {
+                Some(eigen::EigenOptions::new(
+                    a.data.as_deref(),
+                    a.split_file.as_deref(),
+                    a.cap,
+                    a.crop.as_deref(),
+                    a.every,
+                    a.eigen_gt,
+                )?)
+            } else {
+                None
+            };
             let model = Model::open(&a.run, crate::device::parse_device(&a.device)?)?;
-            let o = depth_options(
-                &model.cfg,
-                a.data.as_deref(),
-                &a.split,
-                a.cap,
-                a.crop.as_deref(),
-                a.every,
-            )?;
             let out = a.out.clone().unwrap_or_else(|| a.run.join("eval"));
-            let s = eval_depth(&model, &o, &out)?;
+            let s = match &eigen_options {
+                Some(o) => eigen::eval_eigen(&model, o, &out)?,
+                None => {
+                    let o = depth_options(
+                        &model.cfg,
+                        a.data.as_deref(),
+                        &a.split,
+                        a.cap,
+                        a.crop.as_deref(),
+                        a.every,
+                    )?;
+                    eval_depth(&model, &o, &out)?
+                }
+            };
             write_atomic(
                 &out.join("depth_metrics.json"),
                 serde_json::to_string_pretty(&s)?.as_bytes(),
@@ -736,6 +792,26 @@ pub fn infer(a: &InferArgs) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn pose_windows_chain_training_length_windows() {
+        // L = 5: every pair of a snippet from the snippet's own window.
+        for j in 7..11 {
+            assert_eq!(window_start(7, j, 5, 80), 7);
+        }
+        // L = 3: pairs (7, 8) from the window at 7, pairs (9, 10) from the window at 9.
+        let got: Vec<usize> = (7..11).map(|j| window_start(7, j, 3, 80)).collect();
+        assert_eq!(got, [7, 7, 9, 9]);
+        // At the end of the sequence the window moves back to stay inside (n = 12: last start 9).
+        let got: Vec<usize> = (0..11).map(|j| window_start(0, j, 3, 12)).collect();
+        assert_eq!(got, [0, 0, 2, 2, 4, 4, 6, 6, 8, 8, 9]);
+        for (j, s) in got.iter().enumerate() {
+            assert!(j >= *s && j - s < 2, "pair {j} inside its window at {s}");
+        }
+        // L = 2: one window per pair.
+        let got: Vec<usize> = (3..7).map(|j| window_start(3, j, 2, 80)).collect();
+        assert_eq!(got, [3, 4, 5, 6]);
+    }
 
     #[test]
     fn integrate_inverts_relative_motions() {

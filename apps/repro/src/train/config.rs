@@ -129,6 +129,16 @@ pub struct MethodConfig {
     pub multitask_depth: bool,
     /// Explainability masks from the pose net weighting Eq. 5 (with L_reg).
     pub explainability_mask: bool,
+    /// Stop the gradient of the backward half at its input `Î_pre` (docs/METHOD.md, item 5): the
+    /// synthesised frame is training data for the backward half, which then cannot pull the forward
+    /// half towards zero motion (where the two warps cancel and the backward loss vanishes).
+    /// Default `true`; `false` back-propagates the backward losses through `Î_pre` into the forward half.
+    #[serde(default = "default_true")]
+    pub detach_backward_input: bool,
+}
+
+fn default_true() -> bool {
+    true
 }
 
 /// Eq. 13 weights and the constants inside the terms.
@@ -159,6 +169,12 @@ pub struct LossConfig {
     pub vgg_weights: String,
     /// torchvision `features` index whose output feeds L_per (25 = relu5_1).
     pub vgg_layer: usize,
+    /// Restrict the image losses (Eq. 5, 11, 12) to the warp's valid pixels (`true`), or count every
+    /// pixel with the border-padded reconstruction (`false`, monodepth2's practice; the default).
+    /// A masked mean over valid pixels has a degenerate minimum: depth driven to its lower bound
+    /// projects almost every pixel out of view and leaves a mean over a few pixels (docs/METHOD.md).
+    #[serde(default)]
+    pub valid_mask: bool,
 }
 
 /// Adam settings (generator and discriminator have separate optimisers).
@@ -306,6 +322,7 @@ mod tests {
             "multitask",
             "complete",
             "demo",
+            "synthetic-cpu",
         ] {
             let cfg = TrainConfig::load(&configs_dir().join(format!("{name}.toml"))).unwrap();
             seen.push((name, cfg));
@@ -333,9 +350,18 @@ mod tests {
                 && m("complete").multitask_depth
         );
         assert_eq!(m("demo"), m("complete"));
+        assert_eq!(m("synthetic-cpu"), m("complete"));
+        // The CPU preset of `make reproduce-synthetic` is the demo at 128x416 on data/synth.
+        let get = |n: &str| &seen.iter().find(|(k, _)| *k == n).unwrap().1;
+        let (demo, cpu) = (get("demo"), get("synthetic-cpu"));
+        assert_eq!((cpu.data.height, cpu.data.width), (128, 416));
+        assert_eq!(cpu.data.root, "data/synth");
+        assert_eq!(cpu.model, demo.model);
+        assert_eq!(cpu.loss, demo.loss);
+        assert_eq!(cpu.optim, demo.optim);
         for (name, cfg) in &seen {
             assert!(cfg.method.forward_gan, "{name}");
-            if *name != "demo" {
+            if *name != "demo" && *name != "synthetic-cpu" {
                 assert_eq!(cfg.optim.lr, 1e-4, "{name}");
             }
         }

@@ -179,6 +179,7 @@ pub fn generator_pass(
     let t_f = se3::pose_vec_to_matrix(&p_f)?;
 
     let pl = pixel(cfg);
+    let lw = &cfg.loss;
     let mut photometric_f = Vec::new();
     let mut mask_reg_f = Vec::new();
     let mut smooth = Vec::new();
@@ -202,6 +203,7 @@ pub fn generator_pass(
         )?;
         let k_s = per_pair(&scale_intrinsics(&batch.k, h, w, h_s, w_s), n);
         let rec = reconstruct(&cur, &d_pre, &t_f, &k_s)?;
+        let valid = lw.valid_mask.then_some(&rec.valid);
         let mask = if m.explainability_mask {
             Some(pose_f.masks[s as usize].reshape([b * n, 1, h_s, w_s]))
         } else {
@@ -209,7 +211,7 @@ pub fn generator_pass(
         };
         let view = SourceView {
             warped: &rec.warped,
-            valid: Some(&rec.valid),
+            valid,
             explainability: mask.as_ref(),
         };
         let terms = pl.terms(&pre, &[view])?;
@@ -219,7 +221,7 @@ pub fn generator_pass(
         let sm = edge_aware_smoothness(disp, &resize_area(&flat, h_s, w_s), None)?;
         smooth.push(sm * smoothness_scale_weight(s as u32));
         if m.robust_losses {
-            grad_f.push(gradient_loss(&rec.warped, &pre, Some(&rec.valid))?);
+            grad_f.push(gradient_loss(&rec.warped, &pre, valid)?);
         }
         synth_pre.push(rec.warped);
         valid_pre.push(rec.valid);
@@ -229,7 +231,6 @@ pub fn generator_pass(
     }
     let mean = |v: &[Tensor]| Tensor::stack(v, 0).mean(Kind::Float);
     let mut terms = Vec::new();
-    let lw = &cfg.loss;
     let mut photometric = mean(&photometric_f);
     let mut mask_reg = mean(&mask_reg_f);
     let mut gradient = if m.robust_losses {
@@ -256,16 +257,39 @@ pub fn generator_pass(
             vgg as &dyn fogvo_losses::FeatureExtractor,
             &synth_pre[0],
             &pre_imgs[0],
-            Some(&valid_pre[0]),
+            lw.valid_mask.then_some(&valid_pre[0]),
         )?);
     }
     let mut synth_cur0 = None;
     let mut diagnostics = BTreeMap::new();
     diagnostics.insert("photometric_fwd".to_string(), photometric.double_value(&[]));
+    // Collapse watch: the mean scale-0 disparity and the share of saturated sigmoid outputs
+    // (a depth net stuck at MIN_DEPTH or MAX_DEPTH everywhere has stopped learning).
+    let d0 = depth_out.disparities[0].detach();
+    diagnostics.insert(
+        "disp_mean".to_string(),
+        d0.mean(Kind::Float).double_value(&[]),
+    );
+    let saturated = (d0.gt(0.999).logical_or(&d0.lt(0.001))).to_kind(Kind::Float);
+    diagnostics.insert(
+        "disp_saturated".to_string(),
+        saturated.mean(Kind::Float).double_value(&[]),
+    );
 
     if m.backward_half {
         // Backward half: pose from (Î_pre, I_cur), each pair as its own two-frame snippet.
-        let pairs = Tensor::stack(&[&synth_pre[0], &cur_imgs[0]], 1); // (B n, 2, 3, H, W)
+        // Î_pre enters the backward half as data (detached) unless configured otherwise.
+        let input: Vec<Tensor> = synth_pre
+            .iter()
+            .map(|t| {
+                if m.detach_backward_input {
+                    t.detach()
+                } else {
+                    t.shallow_clone()
+                }
+            })
+            .collect();
+        let pairs = Tensor::stack(&[&input[0], &cur_imgs[0]], 1); // (B n, 2, 3, H, W)
         calls.backward_pose += 1;
         let pose_b = nets
             .generator
@@ -287,7 +311,8 @@ pub fn generator_pass(
                 MAX_DEPTH,
             )?;
             calls.backward_warp += 1;
-            let rec = reconstruct(&synth_pre[s], &d_cur, &t_b_inv, &k_scaled[s])?;
+            let rec = reconstruct(&input[s], &d_cur, &t_b_inv, &k_scaled[s])?;
+            let valid = lw.valid_mask.then_some(&rec.valid);
             let mask = if m.explainability_mask {
                 Some(pose_b.masks[s].reshape([b * n, 1, h_s, w_s]))
             } else {
@@ -295,14 +320,14 @@ pub fn generator_pass(
             };
             let view = SourceView {
                 warped: &rec.warped,
-                valid: Some(&rec.valid),
+                valid,
                 explainability: mask.as_ref(),
             };
             let t = pl.terms(&cur_imgs[s], &[view])?;
             photometric_b.push(t.photometric);
             mask_reg_b.push(t.mask_reg);
             if m.robust_losses {
-                grad_b.push(gradient_loss(&rec.warped, &cur_imgs[s], Some(&rec.valid))?);
+                grad_b.push(gradient_loss(&rec.warped, &cur_imgs[s], valid)?);
             }
             if s == 0 {
                 if let Some(vgg) = vgg {
@@ -310,7 +335,7 @@ pub fn generator_pass(
                         vgg as &dyn fogvo_losses::FeatureExtractor,
                         &rec.warped,
                         &cur_imgs[0],
-                        Some(&rec.valid),
+                        valid,
                     )?;
                     perceptual = Some(match perceptual {
                         Some(p) => p + per_b,

@@ -177,9 +177,26 @@ fn init_encoder(
     }
 }
 
+/// Seeds libtorch's generator for the initialisation of one network, from the run seed and the
+/// network's name only: each network starts from the same weights whatever other networks a variant
+/// builds (the five variants share their depth and pose initialisation for a seed).
+fn seed_for(seed: u64, net: &str) {
+    let h = net.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x100_0000_01b3)
+    });
+    tch::manual_seed((seed ^ h) as i64 & i64::MAX);
+}
+
 impl InferenceNets {
-    /// Builds depth and pose for `cfg` on `device` (random initialisation; load a checkpoint after).
+    /// Builds depth and pose for `cfg` on `device` (random initialisation from seed 0; load a
+    /// checkpoint after).
     pub fn new(cfg: &TrainConfig, device: Device) -> Result<Self> {
+        Self::seeded(cfg, device, 0)
+    }
+
+    /// As [`InferenceNets::new`], each network initialised from `seed` and its name.
+    pub fn seeded(cfg: &TrainConfig, device: Device, seed: u64) -> Result<Self> {
+        seed_for(seed, DEPTH);
         let depth_vs = VarStore::new(device);
         let ed = encdec(cfg, cfg.model.depth_layers)?;
         let depth = if cfg.method.multitask_depth {
@@ -187,6 +204,7 @@ impl InferenceNets {
         } else {
             DepthModule::Plain(DepthNet::new(&depth_vs.root(), &ed)?)
         };
+        seed_for(seed, POSE);
         let pose_vs = VarStore::new(device);
         let pose = PoseNet::new(&pose_vs.root(), &pose_config(cfg)?)?;
         Ok(Self {
@@ -215,8 +233,7 @@ impl Networks {
         seed: u64,
         weights: Option<&Path>,
     ) -> Result<Self> {
-        tch::manual_seed(seed as i64);
-        let mut generator = InferenceNets::new(cfg, device)?;
+        let mut generator = InferenceNets::seeded(cfg, device, seed)?;
         let m = &cfg.model;
         let mut init = Vec::new();
         init.push((
@@ -240,6 +257,7 @@ impl Networks {
             )?,
         ));
         let clear = if cfg.method.multitask_depth {
+            seed_for(seed, CLEAR);
             let mut vs = VarStore::new(device);
             let net = ClearImageNet::new(&vs.root(), &encdec(cfg, m.clear_layers)?)?;
             init.push((
@@ -251,6 +269,7 @@ impl Networks {
             None
         };
         let disc = if cfg.method.forward_gan || cfg.method.backward_half {
+            seed_for(seed, DISC);
             let vs = VarStore::new(device);
             let dc = DiscriminatorConfig {
                 base_width: m.disc_width,
@@ -268,6 +287,7 @@ impl Networks {
             None
         };
         let vgg = if cfg.method.robust_losses && cfg.loss.perceptual > 0.0 {
+            seed_for(seed, "vgg16");
             let mut vs = VarStore::new(device);
             let net = Vgg16Features::new(
                 &vs.root(),
