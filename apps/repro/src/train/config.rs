@@ -135,6 +135,12 @@ pub struct MethodConfig {
     /// Default `true`; `false` back-propagates the backward losses through `Î_pre` into the forward half.
     #[serde(default = "default_true")]
     pub detach_backward_input: bool,
+    /// Let the backward half's losses train the depth network through `D_cur` (`true`), or use `D_cur`
+    /// as a constant there (`false`, the default): the backward half then trains the pose network (and
+    /// L_cyc both pose estimates) while depth learns from the forward half. With `true` the disparity
+    /// saturated (depth at its lower bound everywhere) within 50 demo steps (docs/METHOD.md, item 5).
+    #[serde(default)]
+    pub backward_depth_grad: bool,
 }
 
 fn default_true() -> bool {

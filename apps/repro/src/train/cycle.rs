@@ -310,6 +310,11 @@ pub fn generator_pass(
                 MIN_DEPTH,
                 MAX_DEPTH,
             )?;
+            let d_cur = if m.backward_depth_grad {
+                d_cur
+            } else {
+                d_cur.detach()
+            };
             calls.backward_warp += 1;
             let rec = reconstruct(&input[s], &d_cur, &t_b_inv, &k_scaled[s])?;
             let valid = lw.valid_mask.then_some(&rec.valid);
