@@ -504,33 +504,28 @@ fn build_report(
         "## Runs\n\n| variant | run folder | steps | train wall time (s) | frames/s | initialisation |\n|---|---|---|---|---|---|"
     );
     for (rec, e) in records.iter().zip(&evals) {
-        let (secs, fps) = match &rec.train {
-            Ok(Some(t)) => (
+        // Training wall time: the sum over the run's completed training invocations (its log's `end`
+        // events), so a resumed run, or one that was already complete, reports all of its training.
+        let logged = read_jsonl(&rec.run_dir.join("log.jsonl")).ok().map(|l| {
+            l.iter()
+                .filter(|v| v.get("event").and_then(|e| e.as_str()) == Some("end"))
+                .filter_map(|v| v.get("seconds").and_then(|x| x.as_f64()))
+                .sum::<f64>()
+        });
+        let frames = e
+            .cfg
+            .as_ref()
+            .map(|c| (c.data.batch_size * c.data.snippet_length) as f64);
+        let (secs, fps) = match (&rec.train, logged, frames) {
+            (Err(_), _, _) => ("failed".into(), "-".into()),
+            (_, Some(t), Some(f)) if t > 0.0 => {
+                (format!("{t:.0}"), format!("{:.1}", f * e.step as f64 / t))
+            }
+            (Ok(Some(t)), _, _) => (
                 format!("{:.0}", t.seconds),
                 format!("{:.1}", t.frames_per_second),
             ),
-            // An existing run: the wall time of its last training invocation, from its log.
-            Ok(None) => {
-                let secs = read_jsonl(&rec.run_dir.join("log.jsonl"))
-                    .ok()
-                    .and_then(|l| {
-                        l.iter()
-                            .rev()
-                            .find(|v| v.get("event").and_then(|e| e.as_str()) == Some("end"))
-                            .and_then(|v| v.get("seconds").and_then(|x| x.as_f64()))
-                    });
-                let frames = e
-                    .cfg
-                    .as_ref()
-                    .map(|c| (c.data.batch_size * c.data.snippet_length) as f64);
-                match (secs, frames) {
-                    (Some(t), Some(f)) if t > 0.0 => {
-                        (format!("{t:.0}"), format!("{:.1}", f * e.step as f64 / t))
-                    }
-                    _ => ("-".into(), "-".into()),
-                }
-            }
-            Err(_) => ("failed".into(), "-".into()),
+            _ => ("-".into(), "-".into()),
         };
         let init = read_jsonl(&rec.run_dir.join("log.jsonl"))
             .ok()
