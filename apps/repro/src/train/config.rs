@@ -141,6 +141,11 @@ pub struct MethodConfig {
     /// saturated (depth at its lower bound everywhere) within 50 demo steps (docs/METHOD.md, item 5).
     #[serde(default)]
     pub backward_depth_grad: bool,
+    /// First step at which the backward half runs (0 = from the start). Before it, a cycle variant
+    /// trains its forward half only, so the backward half starts from syntheses `Î_pre` that already
+    /// resemble `I_pre`.
+    #[serde(default)]
+    pub backward_start_step: u64,
 }
 
 fn default_true() -> bool {
@@ -356,7 +361,11 @@ mod tests {
                 && m("complete").multitask_depth
         );
         assert_eq!(m("demo"), m("complete"));
-        assert_eq!(m("synthetic-cpu"), m("complete"));
+        // The CPU preset adds a forward-only warm-up; every other switch is the complete method's.
+        let mut cpu_method = m("synthetic-cpu");
+        assert!(cpu_method.backward_start_step > 0);
+        cpu_method.backward_start_step = 0;
+        assert_eq!(cpu_method, m("complete"));
         // The CPU preset of `make reproduce-synthetic` is the demo at 128x416 on data/synth.
         let get = |n: &str| &seen.iter().find(|(k, _)| *k == n).unwrap().1;
         let (demo, cpu) = (get("demo"), get("synthetic-cpu"));

@@ -504,6 +504,16 @@ pub fn train_step(
     step: u64,
     calls: &mut ModuleCalls,
 ) -> Result<(StepLosses, Sample)> {
+    let warmup = cfg.method.backward_half && step < cfg.method.backward_start_step;
+    let forward_only;
+    let cfg = if warmup {
+        let mut c = cfg.clone();
+        c.method.backward_half = false;
+        forward_only = c;
+        &forward_only
+    } else {
+        cfg
+    };
     let pass = generator_pass(cfg, nets, batch, calls)?;
     let mut values = pass.diagnostics.clone();
     let mut total: Option<Tensor> = None;

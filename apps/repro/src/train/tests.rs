@@ -162,6 +162,28 @@ fn one_step_of_every_variant_updates_every_network_and_both_optimisers() {
 }
 
 #[test]
+fn backward_half_waits_for_its_start_step() {
+    let _guard = rng_lock();
+    let dir = tempfile::tempdir().unwrap();
+    let root = world(dir.path());
+    let mut cfg = tiny("cycle");
+    cfg.method.backward_start_step = 1;
+    let mut t = Trainer::new(&cfg, Device::Cpu, None).unwrap();
+    let (first, _) = t.train_step(&world_batch(&root, &cfg, 0)).unwrap();
+    assert!(
+        !first.values.contains_key("cycle"),
+        "step 0 is forward only"
+    );
+    assert_eq!((t.calls.backward_pose, t.calls.backward_warp), (0, 0));
+    let (second, _) = t.train_step(&world_batch(&root, &cfg, 1)).unwrap();
+    assert!(second.values.contains_key("cycle") && second.values.contains_key("photometric_bwd"));
+    assert_eq!(
+        (t.calls.backward_pose, t.calls.backward_warp),
+        (1, cfg.model.scales)
+    );
+}
+
+#[test]
 fn overfitting_one_snippet_lowers_the_photometric_loss() {
     let _guard = rng_lock();
     let dir = tempfile::tempdir().unwrap();
