@@ -185,6 +185,16 @@ pub fn report_cmd(a: &ReportArgs) -> Result<()> {
     )
 }
 
+/// The full-trajectory metrics of the sequences that have them.
+fn trajectories(
+    poses: &BTreeMap<String, PoseResult>,
+) -> BTreeMap<String, report::TrajectoryMetrics> {
+    poses
+        .iter()
+        .filter_map(|(k, v)| v.trajectory.map(|t| (k.clone(), t)))
+        .collect()
+}
+
 struct Evaluated {
     result: VariantResult,
     poses: BTreeMap<String, PoseResult>,
@@ -262,10 +272,7 @@ fn evaluate_run(
                 Err(e) => Outcome::Failed(e),
             },
             pose,
-            trajectory: poses
-                .iter()
-                .filter_map(|(k, v)| v.trajectory.map(|t| (k.clone(), t)))
-                .collect(),
+            trajectory: trajectories(&poses),
         },
         poses,
         step: model.step,
@@ -379,10 +386,7 @@ fn build_report(
                 Some(e) => Outcome::Failed(e),
                 None => Outcome::Ok(ates),
             },
-            trajectory: cv_poses
-                .iter()
-                .filter_map(|(k, v)| v.trajectory.map(|t| (k.clone(), t)))
-                .collect(),
+            trajectory: trajectories(&cv_poses),
         });
     }
     // Plots: trajectories per test sequence (Fig. 5), depth panel (Fig. 3/4), training curves.

@@ -22,7 +22,7 @@ use std::collections::btree_map::Entry;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
-use nalgebra::{Matrix3x4, Vector4};
+use nalgebra::Matrix3x4;
 use tch::Tensor;
 
 use fogvo_metrics::depth::{
@@ -33,7 +33,7 @@ use super::seq::load_image;
 use super::{DEPTH_CHUNK, Model, parse_crop, resize_depth};
 use crate::kitti::calib::{CamToCam, read_velo_to_cam};
 use crate::kitti::layout::RawDrive;
-use crate::kitti::velodyne::{VeloPoint, read_velodyne, velo_to_image};
+use crate::kitti::velodyne::{VeloPoint, nearest_projected_depth, read_velodyne, velo_to_image};
 use crate::report::DepthScores;
 
 /// The `--split` name of this split.
@@ -265,30 +265,10 @@ pub fn eigen_gt_depth(
     height: usize,
     value: GtDepthValue,
 ) -> Result<DepthMap> {
-    let mut depth = vec![f64::INFINITY; width * height];
-    for p in points.iter().filter(|p| p.x >= 0.0) {
-        let q = velo2im * Vector4::new(f64::from(p.x), f64::from(p.y), f64::from(p.z), 1.0);
-        let u = (q[0] / q[2]).round_ties_even() - 1.0;
-        let v = (q[1] / q[2]).round_ties_even() - 1.0;
-        if u >= 0.0 && v >= 0.0 && u < width as f64 && v < height as f64 {
-            let d = match value {
-                GtDepthValue::VelodyneX => f64::from(p.x),
-                GtDepthValue::CameraZ => q[2],
-            };
-            let i = v as usize * width + u as usize;
-            depth[i] = depth[i].min(d);
-        }
-    }
-    let data = depth
-        .into_iter()
-        .map(|d| {
-            if d.is_finite() && d > 0.0 {
-                d as f32
-            } else {
-                0.0
-            }
-        })
-        .collect();
+    let data = nearest_projected_depth(points, velo2im, width, height, |p, z| match value {
+        GtDepthValue::VelodyneX => f64::from(p.x),
+        GtDepthValue::CameraZ => z,
+    });
     DepthMap::new(width, height, data).context("Eigen ground-truth depth map")
 }
 
@@ -431,7 +411,7 @@ mod tests {
     use crate::kitti::velodyne::sparse_depth;
     use crate::train::config::TrainConfig;
     use crate::train::model::InferenceNets;
-    use nalgebra::Matrix4;
+    use nalgebra::{Matrix4, Vector4};
     use tch::Device;
 
     fn fixtures() -> PathBuf {

@@ -71,6 +71,21 @@ pub fn sparse_depth(
     width: usize,
     height: usize,
 ) -> Result<Plane> {
+    let data = nearest_projected_depth(points, p_velo2im, width, height, |_, z| z);
+    Plane::new(width, height, data).context("sparse depth map")
+}
+
+/// The projection shared by [`sparse_depth`] and the Eigen ground truth (`eval::eigen`): points with
+/// `x < 0` dropped, `[u', v', z] = P_velo2im [x y z 1]`, pixel `(round(u'/z) - 1, round(v'/z) - 1)`
+/// (round half to even), points inside the `width x height` image kept; each pixel holds the smallest
+/// `value(point, z)` of the points that land on it, non-positive or absent values 0. Row-major.
+pub fn nearest_projected_depth(
+    points: &[VeloPoint],
+    p_velo2im: &Matrix3x4<f64>,
+    width: usize,
+    height: usize,
+    value: impl Fn(&VeloPoint, f64) -> f64,
+) -> Vec<f32> {
     let mut depth = vec![f64::INFINITY; width * height];
     for p in points.iter().filter(|p| p.x >= 0.0) {
         let q = p_velo2im * Vector4::new(f64::from(p.x), f64::from(p.y), f64::from(p.z), 1.0);
@@ -79,10 +94,10 @@ pub fn sparse_depth(
         let v = (q[1] / z).round_ties_even() - 1.0;
         if u >= 0.0 && v >= 0.0 && u < width as f64 && v < height as f64 {
             let i = v as usize * width + u as usize;
-            depth[i] = depth[i].min(z);
+            depth[i] = depth[i].min(value(p, z));
         }
     }
-    let data = depth
+    depth
         .into_iter()
         .map(|d| {
             if d.is_finite() && d > 0.0 {
@@ -91,6 +106,5 @@ pub fn sparse_depth(
                 0.0
             }
         })
-        .collect();
-    Plane::new(width, height, data).context("sparse depth map")
+        .collect()
 }
