@@ -35,6 +35,21 @@ fn check_nonempty(arg: &'static str, width: usize, height: usize) -> Result<()> 
     }
 }
 
+/// `Ok` when `got == expected` (both `(width, height)`), else [`HazeError::SizeMismatch`] naming `arg`.
+fn check_size(arg: &'static str, expected: (usize, usize), got: (usize, usize)) -> Result<()> {
+    if expected == got {
+        Ok(())
+    } else {
+        Err(HazeError::SizeMismatch {
+            arg,
+            expected_w: expected.0,
+            expected_h: expected.1,
+            got_w: got.0,
+            got_h: got.1,
+        })
+    }
+}
+
 /// One `f32` channel of `width x height` pixels, row-major (`data[y * width + x]`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Plane {
@@ -121,17 +136,7 @@ impl Plane {
 
     /// Errors (naming `arg`) unless this plane is `width x height`.
     pub fn check_same_size(&self, arg: &'static str, width: usize, height: usize) -> Result<()> {
-        if self.width == width && self.height == height {
-            Ok(())
-        } else {
-            Err(HazeError::SizeMismatch {
-                arg,
-                expected_w: width,
-                expected_h: height,
-                got_w: self.width,
-                got_h: self.height,
-            })
-        }
+        check_size(arg, (width, height), (self.width, self.height))
     }
 
     /// A `(1, 1, H, W)` float CPU tensor with these values.
@@ -347,17 +352,7 @@ impl PlanarRgb {
 
     /// Errors unless this image is `width x height`.
     pub fn check_same_size(&self, arg: &'static str, width: usize, height: usize) -> Result<()> {
-        if self.width == width && self.height == height {
-            Ok(())
-        } else {
-            Err(HazeError::SizeMismatch {
-                arg,
-                expected_w: width,
-                expected_h: height,
-                got_w: self.width,
-                got_h: self.height,
-            })
-        }
+        check_size(arg, (width, height), (self.width, self.height))
     }
 }
 

@@ -16,16 +16,24 @@ fn check_eps(eps: f32) -> Result<()> {
     }
 }
 
+/// Runs a row-streaming filter and gathers its `h` rows of `w` values into one plane.
+fn collect_rows(
+    w: usize,
+    h: usize,
+    stream: impl FnOnce(&mut dyn FnMut(usize, &[f32])) -> Result<()>,
+) -> Result<Plane> {
+    let mut q = vec![0.0f32; w * h];
+    stream(&mut |y, row| q[y * w..(y + 1) * w].copy_from_slice(row))?;
+    Ok(Plane::from_parts(w, h, q))
+}
+
 /// Guided filter with a gray guide `I`:
 /// `a = cov(I, p) / (var(I) + eps)`, `b = mean(p) - a mean(I)`, `q = mean(a) I + mean(b)`,
 /// every mean over the clamped `(2 radius + 1)^2` window. O(1) per pixel, 6 streamed box means.
 pub fn guided_filter_gray(guide: &Plane, src: &Plane, radius: usize, eps: f32) -> Result<Plane> {
-    let (w, h) = (guide.width(), guide.height());
-    let mut q = vec![0.0f32; w * h];
-    guided_gray_rows(guide, src, radius, eps, |y, row| {
-        q[y * w..(y + 1) * w].copy_from_slice(row)
-    })?;
-    Ok(Plane::from_parts(w, h, q))
+    collect_rows(guide.width(), guide.height(), |on_row| {
+        guided_gray_rows(guide, src, radius, eps, on_row)
+    })
 }
 
 /// [`guided_filter_gray`] streamed: `on_row(y, q_row)` receives each output row in order.
@@ -87,12 +95,9 @@ pub fn guided_filter_color(
     radius: usize,
     eps: f32,
 ) -> Result<Plane> {
-    let (w, h) = (guide.width(), guide.height());
-    let mut q = vec![0.0f32; w * h];
-    guided_color_rows(guide, src, radius, eps, |y, row| {
-        q[y * w..(y + 1) * w].copy_from_slice(row)
-    })?;
-    Ok(Plane::from_parts(w, h, q))
+    collect_rows(guide.width(), guide.height(), |on_row| {
+        guided_color_rows(guide, src, radius, eps, on_row)
+    })
 }
 
 /// [`guided_filter_color`] streamed: `on_row(y, q_row)` receives each output row in order.
