@@ -61,7 +61,8 @@ pub fn box_filter(x: &Tensor, radius: usize) -> Result<Tensor> {
     Ok((s / count).to_kind(x.kind()))
 }
 
-fn check_eps(eps: f32) -> Result<()> {
+/// Errors unless the guided filter's regulariser `eps` is finite and `> 0`.
+pub(crate) fn check_eps(eps: f32) -> Result<()> {
     if eps.is_finite() && eps > 0.0 {
         Ok(())
     } else {

@@ -442,13 +442,7 @@ impl Dataset {
         }
         let seq = &self.seqs[s];
         let path = &seq.images[f];
-        if !path.is_file() {
-            return Err(DataError::MissingFrame { path: path.clone() });
-        }
-        let img = image::open(path).map_err(|source| DataError::Image {
-            path: path.clone(),
-            source,
-        })?;
+        let img = open_frame(path)?;
         if (img.width(), img.height()) != seq.native {
             return Err(DataError::ImageSize {
                 path: path.clone(),
@@ -493,13 +487,7 @@ impl Dataset {
             return Ok(None);
         };
         let path = &paths[f];
-        if !path.is_file() {
-            return Err(DataError::MissingFrame { path: path.clone() });
-        }
-        let img = image::open(path).map_err(|source| DataError::Image {
-            path: path.clone(),
-            source,
-        })?;
+        let img = open_frame(path)?;
         let image::DynamicImage::ImageLuma16(d) = img else {
             return Err(DataError::DepthFormat {
                 path: path.clone(),
@@ -603,4 +591,17 @@ impl Dataset {
             .find(|s| s.name == name)
             .map(|s| s.dir.as_path())
     }
+}
+
+/// Opens one frame file: [`DataError::MissingFrame`] if it is absent, [`DataError::Image`] if it does not decode.
+fn open_frame(path: &Path) -> Result<image::DynamicImage> {
+    if !path.is_file() {
+        return Err(DataError::MissingFrame {
+            path: path.to_path_buf(),
+        });
+    }
+    image::open(path).map_err(|source| DataError::Image {
+        path: path.to_path_buf(),
+        source,
+    })
 }

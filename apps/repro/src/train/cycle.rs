@@ -522,10 +522,7 @@ pub fn train_step(
         check_finite(t.name, v, step)?;
         values.insert(t.name.to_string(), v);
         let weighted = &t.value * t.weight;
-        total = Some(match total {
-            Some(acc) => acc + weighted,
-            None => weighted,
-        });
+        total = Some(accumulate(total, weighted));
     }
     let total = total.context("no loss term is enabled")?;
     let g_total = total.double_value(&[]);
@@ -550,10 +547,7 @@ pub fn train_step(
                 real_sum += d_real.mean(Kind::Float).double_value(&[]);
                 fake_sum += d_fake.mean(Kind::Float).double_value(&[]);
                 let l = lsgan_discriminator_loss(&d_real, &d_fake)?;
-                d_loss = Some(match d_loss {
-                    Some(acc) => acc + l,
-                    None => l,
-                });
+                d_loss = Some(accumulate(d_loss, l));
             }
             let d_loss = d_loss.context("no discriminator pair")?;
             let dv = d_loss.double_value(&[]);
@@ -574,4 +568,12 @@ pub fn train_step(
         adam_d.step();
     }
     Ok((StepLosses { values }, pass.sample))
+}
+
+/// `acc + t`, or `t` when nothing has been summed yet.
+fn accumulate(acc: Option<Tensor>, t: Tensor) -> Tensor {
+    match acc {
+        Some(acc) => acc + t,
+        None => t,
+    }
 }

@@ -1,20 +1,9 @@
 //! Guided filter on the CPU (He, Sun, Tang, ECCV 2010 / TPAMI 2013), O(1) per pixel with box means.
 
 use super::filters::{Src, box_rows};
-use crate::error::{HazeError, Result};
+use crate::error::Result;
+use crate::guided::check_eps;
 use crate::image::{PlanarRgb, Plane};
-
-fn check_eps(eps: f32) -> Result<()> {
-    if eps.is_finite() && eps > 0.0 {
-        Ok(())
-    } else {
-        Err(HazeError::InvalidParam {
-            name: "eps",
-            value: f64::from(eps),
-            reason: "must be finite and > 0",
-        })
-    }
-}
 
 /// Runs a row-streaming filter and gathers its `h` rows of `w` values into one plane.
 fn collect_rows(
