@@ -116,9 +116,7 @@ pub fn ablation(a: &AblationArgs) -> Result<()> {
         let variant = TrainConfig::load(&variant_path)?;
         let (cfg, cfg_path) = match &base {
             Some(b) => {
-                let mut c = b.clone();
-                c.method = variant.method;
-                c.run.name = variant.run.name.clone();
+                let c = b.with_variant(&variant);
                 let p = a.out.join(format!("{}.config.toml", c.run.name));
                 write_atomic(&p, c.to_toml_string()?.as_bytes())?;
                 (c, p)

@@ -141,11 +141,6 @@ pub struct MethodConfig {
     /// saturated (depth at its lower bound everywhere) within 50 demo steps (docs/METHOD.md, item 5).
     #[serde(default)]
     pub backward_depth_grad: bool,
-    /// First step at which the backward half runs (0 = from the start). Before it, a cycle variant
-    /// trains its forward half only, so the backward half starts from syntheses `Î_pre` that already
-    /// resemble `I_pre`.
-    #[serde(default)]
-    pub backward_start_step: u64,
 }
 
 fn default_true() -> bool {
@@ -206,6 +201,12 @@ pub struct OptimConfig {
     pub weight_decay: f64,
     /// Clip the global gradient norm of each optimiser to this (0 = no clipping).
     pub grad_clip: f64,
+    /// First step at which a cycle variant's backward half runs (0 = from the start): a forward-only
+    /// warm-up, so the backward half starts from syntheses `Î_pre` that already resemble `I_pre`.
+    /// A schedule, not a module switch, so it lives here: `repro ablation --base` takes it from the base
+    /// config for every variant (a `[method]` key would come from each variant's own config).
+    #[serde(default)]
+    pub backward_start_step: u64,
 }
 
 /// Model-based haze priors (fogvo-haze) for L_rec and L_aux.
@@ -223,6 +224,16 @@ pub struct HazeConfig {
 }
 
 impl TrainConfig {
+    /// This config (the `--base` of `repro ablation`) with `variant`'s name and `[method]` switches:
+    /// sizes, schedule (including the warm-up `[optim] backward_start_step`), loss weights and data all
+    /// come from `self`, so the rows of an ablation differ only in their modules.
+    pub fn with_variant(&self, variant: &TrainConfig) -> TrainConfig {
+        let mut c = self.clone();
+        c.method = variant.method.clone();
+        c.run.name = variant.run.name.clone();
+        c
+    }
+
     /// Parses a TOML string and validates it.
     pub fn from_toml_str(text: &str) -> Result<Self> {
         let cfg: TrainConfig = toml::from_str(text).context("parsing training config")?;
@@ -361,19 +372,19 @@ mod tests {
                 && m("complete").multitask_depth
         );
         assert_eq!(m("demo"), m("complete"));
-        // The CPU preset adds a forward-only warm-up; every other switch is the complete method's.
-        let mut cpu_method = m("synthetic-cpu");
-        assert!(cpu_method.backward_start_step > 0);
-        cpu_method.backward_start_step = 0;
-        assert_eq!(cpu_method, m("complete"));
-        // The CPU preset of `make reproduce-synthetic` is the demo at 128x416 on data/synth.
+        assert_eq!(m("synthetic-cpu"), m("complete"));
+        // The CPU preset of `make reproduce-synthetic` is the demo at 128x416 on data/synth, with a
+        // forward-only warm-up (in [optim], so `repro ablation --base` gives it to every variant).
         let get = |n: &str| &seen.iter().find(|(k, _)| *k == n).unwrap().1;
         let (demo, cpu) = (get("demo"), get("synthetic-cpu"));
         assert_eq!((cpu.data.height, cpu.data.width), (128, 416));
         assert_eq!(cpu.data.root, "data/synth");
         assert_eq!(cpu.model, demo.model);
         assert_eq!(cpu.loss, demo.loss);
-        assert_eq!(cpu.optim, demo.optim);
+        assert!(cpu.optim.backward_start_step > 0);
+        let mut cpu_optim = cpu.optim.clone();
+        cpu_optim.backward_start_step = demo.optim.backward_start_step;
+        assert_eq!(cpu_optim, demo.optim);
         for (name, cfg) in &seen {
             assert!(cfg.method.forward_gan, "{name}");
             if *name != "demo" && *name != "synthetic-cpu" {
@@ -388,6 +399,20 @@ mod tests {
             assert_eq!(cfg.optim, base.optim);
             assert_eq!(cfg.data, base.data);
         }
+    }
+
+    #[test]
+    fn ablation_base_keeps_its_schedule_and_takes_the_variant_switches() {
+        let load = |n: &str| TrainConfig::load(&configs_dir().join(format!("{n}.toml"))).unwrap();
+        let (base, cycle) = (load("synthetic-cpu"), load("cycle"));
+        assert_eq!(cycle.optim.backward_start_step, 0);
+        let c = base.with_variant(&cycle);
+        assert_eq!(c.run.name, "cycle");
+        assert_eq!(c.method, cycle.method);
+        assert!(!c.method.robust_losses && c.method.backward_half);
+        assert_eq!(c.optim, base.optim);
+        assert_eq!(c.optim.backward_start_step, 100);
+        assert_eq!((c.data.height, c.data.width), (128, 416));
     }
 
     #[test]

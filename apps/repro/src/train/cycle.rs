@@ -504,7 +504,7 @@ pub fn train_step(
     step: u64,
     calls: &mut ModuleCalls,
 ) -> Result<(StepLosses, Sample)> {
-    let warmup = cfg.method.backward_half && step < cfg.method.backward_start_step;
+    let warmup = cfg.method.backward_half && step < cfg.optim.backward_start_step;
     let forward_only;
     let cfg = if warmup {
         let mut c = cfg.clone();

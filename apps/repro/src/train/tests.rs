@@ -167,7 +167,7 @@ fn backward_half_waits_for_its_start_step() {
     let dir = tempfile::tempdir().unwrap();
     let root = world(dir.path());
     let mut cfg = tiny("cycle");
-    cfg.method.backward_start_step = 1;
+    cfg.optim.backward_start_step = 1;
     let mut t = Trainer::new(&cfg, Device::Cpu, None).unwrap();
     let (first, _) = t.train_step(&world_batch(&root, &cfg, 0)).unwrap();
     assert!(
