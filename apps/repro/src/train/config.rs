@@ -229,7 +229,7 @@ impl TrainConfig {
     /// come from `self`, so the rows of an ablation differ only in their modules.
     pub fn with_variant(&self, variant: &TrainConfig) -> TrainConfig {
         let mut c = self.clone();
-        c.method = variant.method.clone();
+        c.method = variant.method;
         c.run.name = variant.run.name.clone();
         c
     }
