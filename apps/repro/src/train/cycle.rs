@@ -275,6 +275,32 @@ pub fn generator_pass(
         "disp_saturated".to_string(),
         saturated.mean(Kind::Float).double_value(&[]),
     );
+    // A depth net can also give one constant disparity at scale 0 (spatial std 0) while its coarser
+    // heads saturate: the 128x416 runs of docs/RESULTS.md did both with `disp_saturated` = 0.
+    diagnostics.insert(
+        "disp_std".to_string(),
+        d0.flatten(1, -1)
+            .std_dim(Some(&[1i64][..]), true, false)
+            .mean(Kind::Float)
+            .double_value(&[]),
+    );
+    let coarse: Vec<f64> = depth_out.disparities[1..]
+        .iter()
+        .map(|d| {
+            let d = d.detach();
+            d.gt(0.999)
+                .logical_or(&d.lt(0.001))
+                .to_kind(Kind::Float)
+                .mean(Kind::Float)
+                .double_value(&[])
+        })
+        .collect();
+    if !coarse.is_empty() {
+        diagnostics.insert(
+            "disp_saturated_coarse".to_string(),
+            coarse.iter().sum::<f64>() / coarse.len() as f64,
+        );
+    }
 
     if m.backward_half {
         // Backward half: pose from (Î_pre, I_cur), each pair as its own two-frame snippet.

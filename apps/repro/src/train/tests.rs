@@ -94,6 +94,14 @@ fn one_step_of_every_variant_updates_every_network_and_both_optimisers() {
         }
         // The terms the variant enables, and only those.
         let has = |k: &str| losses.values.contains_key(k);
+        // Collapse watch: shares in [0, 1]; a freshly initialised net gives a non-constant disparity.
+        for k in ["disp_saturated", "disp_saturated_coarse"] {
+            assert!((0.0..=1.0).contains(&losses.values[k]), "{variant}: {k}");
+        }
+        assert!(
+            losses.values["disp_std"] > 0.0,
+            "{variant}: constant disparity at init"
+        );
         assert!(
             has("photometric") && has("smoothness") && has("gan") && has("d_loss"),
             "{variant}"
