@@ -181,6 +181,13 @@ pub struct LossConfig {
     /// projects almost every pixel out of view and leaves a mean over a few pixels (docs/METHOD.md).
     #[serde(default)]
     pub valid_mask: bool,
+    /// Compute the pixel and gradient losses of every scale at the input resolution (`true`,
+    /// monodepth2's practice: `disp_s` and the explainability mask bilinearly upsampled to H x W, full-size
+    /// images and K), or at the scale's own resolution (`false`, SfMLearner's pyramid; the default).
+    /// Smoothness stays at each scale's resolution. docs/RESULTS.md, section 3.2: with the pyramid the
+    /// coarse heads of the 128x416 runs saturated at the lower depth bound.
+    #[serde(default)]
+    pub full_resolution_scales: bool,
 }
 
 /// Adam settings (generator and discriminator have separate optimisers).

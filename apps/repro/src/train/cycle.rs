@@ -190,7 +190,8 @@ pub fn generator_pass(
     let mut cur_imgs: Vec<Tensor> = Vec::new();
     let mut k_scaled: Vec<Tensor> = Vec::new();
     for s in 0..scales {
-        let disp = &depth_out.disparities[s as usize];
+        let disp_native = &depth_out.disparities[s as usize];
+        let disp = &at_loss_size(disp_native, lw.full_resolution_scales, h, w);
         let (h_s, w_s) = (disp.size()[2], disp.size()[3]);
         let imgs = resize_area(&flat, h_s, w_s).view([b, l, 3, h_s, w_s]);
         let pre = imgs.narrow(1, 0, n).reshape([b * n, 3, h_s, w_s]);
@@ -205,7 +206,10 @@ pub fn generator_pass(
         let rec = reconstruct(&cur, &d_pre, &t_f, &k_s)?;
         let valid = lw.valid_mask.then_some(&rec.valid);
         let mask = if m.explainability_mask {
-            Some(pose_f.masks[s as usize].reshape([b * n, 1, h_s, w_s]))
+            let native = &pose_f.masks[s as usize];
+            Some(
+                at_loss_size(native, lw.full_resolution_scales, h, w).reshape([b * n, 1, h_s, w_s]),
+            )
         } else {
             None
         };
@@ -217,8 +221,9 @@ pub fn generator_pass(
         let terms = pl.terms(&pre, &[view])?;
         photometric_f.push(terms.photometric);
         mask_reg_f.push(terms.mask_reg);
-        // Eq. 6 on every frame's disparity, weight 1/2^s.
-        let sm = edge_aware_smoothness(disp, &resize_area(&flat, h_s, w_s), None)?;
+        // Eq. 6 on every frame's disparity at its own scale, weight 1/2^s.
+        let (h_n, w_n) = (disp_native.size()[2], disp_native.size()[3]);
+        let sm = edge_aware_smoothness(disp_native, &resize_area(&flat, h_n, w_n), None)?;
         smooth.push(sm * smoothness_scale_weight(s as u32));
         if m.robust_losses {
             grad_f.push(gradient_loss(&rec.warped, &pre, valid)?);
@@ -328,7 +333,7 @@ pub fn generator_pass(
         let mut mask_reg_b = Vec::new();
         let mut grad_b = Vec::new();
         for s in 0..scales as usize {
-            let disp = &depth_out.disparities[s];
+            let disp = &at_loss_size(&depth_out.disparities[s], lw.full_resolution_scales, h, w);
             let (h_s, w_s) = (disp.size()[2], disp.size()[3]);
             let disp5 = disp.view([b, l, 1, h_s, w_s]);
             let d_cur = disp_to_depth(
@@ -345,7 +350,15 @@ pub fn generator_pass(
             let rec = reconstruct(&input[s], &d_cur, &t_b_inv, &k_scaled[s])?;
             let valid = lw.valid_mask.then_some(&rec.valid);
             let mask = if m.explainability_mask {
-                Some(pose_b.masks[s].reshape([b * n, 1, h_s, w_s]))
+                let native = &pose_b.masks[s];
+                Some(
+                    at_loss_size(native, lw.full_resolution_scales, h, w).reshape([
+                        b * n,
+                        1,
+                        h_s,
+                        w_s,
+                    ]),
+                )
             } else {
                 None
             };
@@ -601,5 +614,16 @@ fn accumulate(acc: Option<Tensor>, t: Tensor) -> Tensor {
     match acc {
         Some(acc) => acc + t,
         None => t,
+    }
+}
+
+/// A per-scale map (N, C, H_s, W_s) at the size its loss is computed at: bilinearly upsampled to the
+/// input's `h x w` when `full_resolution` (monodepth2), else as it is (SfMLearner's pyramid).
+fn at_loss_size(x: &Tensor, full_resolution: bool, h: i64, w: i64) -> Tensor {
+    let size = x.size();
+    if !full_resolution || (size[2], size[3]) == (h, w) {
+        x.shallow_clone()
+    } else {
+        x.upsample_bilinear2d([h, w], false, None, None)
     }
 }

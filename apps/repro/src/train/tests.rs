@@ -365,3 +365,27 @@ fn eval_of_a_few_step_checkpoint_writes_well_formed_files_and_metrics() {
     .unwrap();
     assert_eq!(cv.ate.count, 6);
 }
+
+#[test]
+fn full_resolution_scales_changes_the_coarse_terms_and_stays_finite() {
+    let _g = rng_lock();
+    let dir = tempfile::tempdir().unwrap();
+    let root = world(dir.path());
+    let mut photometric = Vec::new();
+    for full in [false, true] {
+        let mut cfg = tiny("complete");
+        cfg.loss.full_resolution_scales = full;
+        let mut t = Trainer::new(&cfg, Device::Cpu, None).unwrap();
+        let batch = world_batch(&root, &cfg, 0);
+        let (losses, _) = t.train_step(&batch).unwrap();
+        for (k, v) in &losses.values {
+            assert!(v.is_finite(), "full_resolution_scales = {full}: {k} = {v}");
+        }
+        photometric.push(losses.values["photometric_fwd"]);
+    }
+    // Same nets, same batch: only the coarse scales' losses differ (scale 0 is full size either way).
+    assert!(
+        (photometric[0] - photometric[1]).abs() > 1e-6,
+        "the option changed nothing: {photometric:?}"
+    );
+}
