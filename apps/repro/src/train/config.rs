@@ -185,7 +185,8 @@ pub struct LossConfig {
     /// monodepth2's practice: `disp_s` and the explainability mask bilinearly upsampled to H x W, full-size
     /// images and K), or at the scale's own resolution (`false`, SfMLearner's pyramid; the default).
     /// Smoothness stays at each scale's resolution. docs/RESULTS.md, section 3.2: with the pyramid the
-    /// coarse heads of the 128x416 runs saturated at the lower depth bound.
+    /// coarse heads of the 128x416 runs saturated at the lower depth bound; with this option, in one
+    /// 128x416 run, every scale did.
     #[serde(default)]
     pub full_resolution_scales: bool,
 }
