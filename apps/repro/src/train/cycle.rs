@@ -189,9 +189,11 @@ pub fn generator_pass(
     let mut pre_imgs: Vec<Tensor> = Vec::new();
     let mut cur_imgs: Vec<Tensor> = Vec::new();
     let mut k_scaled: Vec<Tensor> = Vec::new();
+    let mut disp_at_loss: Vec<Tensor> = Vec::new(); // every frame's disparity at its loss size
     for s in 0..scales {
         let disp_native = &depth_out.disparities[s as usize];
-        let disp = &at_loss_size(disp_native, lw.full_resolution_scales, h, w);
+        disp_at_loss.push(at_loss_size(disp_native, lw.full_resolution_scales, h, w));
+        let disp = &disp_at_loss[s as usize];
         let (h_s, w_s) = (disp.size()[2], disp.size()[3]);
         let imgs = resize_area(&flat, h_s, w_s).view([b, l, 3, h_s, w_s]);
         let pre = imgs.narrow(1, 0, n).reshape([b * n, 3, h_s, w_s]);
@@ -275,11 +277,7 @@ pub fn generator_pass(
         "disp_mean".to_string(),
         d0.mean(Kind::Float).double_value(&[]),
     );
-    let saturated = (d0.gt(0.999).logical_or(&d0.lt(0.001))).to_kind(Kind::Float);
-    diagnostics.insert(
-        "disp_saturated".to_string(),
-        saturated.mean(Kind::Float).double_value(&[]),
-    );
+    diagnostics.insert("disp_saturated".to_string(), saturated_share(&d0));
     // A depth net can also give one constant disparity at scale 0 (spatial std 0) while its coarser
     // heads saturate: the 128x416 runs of docs/RESULTS.md did both with `disp_saturated` = 0.
     diagnostics.insert(
@@ -291,14 +289,7 @@ pub fn generator_pass(
     );
     let coarse: Vec<f64> = depth_out.disparities[1..]
         .iter()
-        .map(|d| {
-            let d = d.detach();
-            d.gt(0.999)
-                .logical_or(&d.lt(0.001))
-                .to_kind(Kind::Float)
-                .mean(Kind::Float)
-                .double_value(&[])
-        })
+        .map(|d| saturated_share(&d.detach()))
         .collect();
     if !coarse.is_empty() {
         diagnostics.insert(
@@ -333,7 +324,7 @@ pub fn generator_pass(
         let mut mask_reg_b = Vec::new();
         let mut grad_b = Vec::new();
         for s in 0..scales as usize {
-            let disp = &at_loss_size(&depth_out.disparities[s], lw.full_resolution_scales, h, w);
+            let disp = &disp_at_loss[s];
             let (h_s, w_s) = (disp.size()[2], disp.size()[3]);
             let disp5 = disp.view([b, l, 1, h_s, w_s]);
             let d_cur = disp_to_depth(
@@ -381,10 +372,7 @@ pub fn generator_pass(
                         &cur_imgs[0],
                         valid,
                     )?;
-                    perceptual = Some(match perceptual {
-                        Some(p) => p + per_b,
-                        None => per_b,
-                    });
+                    perceptual = Some(accumulate(perceptual, per_b));
                 }
                 synth_cur0 = Some(rec.warped);
             }
@@ -626,4 +614,13 @@ fn at_loss_size(x: &Tensor, full_resolution: bool, h: i64, w: i64) -> Tensor {
     } else {
         x.upsample_bilinear2d([h, w], false, None, None)
     }
+}
+
+/// Share of sigmoid outputs in `d` that are saturated: above 0.999 or below 0.001.
+fn saturated_share(d: &Tensor) -> f64 {
+    d.gt(0.999)
+        .logical_or(&d.lt(0.001))
+        .to_kind(Kind::Float)
+        .mean(Kind::Float)
+        .double_value(&[])
 }
