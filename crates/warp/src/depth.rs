@@ -32,6 +32,11 @@ fn check_range(min_depth: f64, max_depth: f64) -> Result<()> {
 /// `s = 1` gives `min_depth`. Errors unless `0 < min_depth < max_depth` (both finite) or when
 /// `disp` is not floating point.
 pub fn disp_to_depth(disp: &Tensor, min_depth: f64, max_depth: f64) -> Result<Tensor> {
+    Ok(scaled_disparity(disp, min_depth, max_depth)?.reciprocal())
+}
+
+/// The inverse depth `1/max_depth + (1/min_depth - 1/max_depth) s` of [`disp_to_depth`], checked.
+fn scaled_disparity(disp: &Tensor, min_depth: f64, max_depth: f64) -> Result<Tensor> {
     check_range(min_depth, max_depth)?;
     if !disp.is_floating_point() {
         return Err(WarpError::Kind {
@@ -40,7 +45,7 @@ pub fn disp_to_depth(disp: &Tensor, min_depth: f64, max_depth: f64) -> Result<Te
         });
     }
     let (min_disp, max_disp) = (1.0 / max_depth, 1.0 / min_depth);
-    Ok((disp * (max_disp - min_disp) + min_disp).reciprocal())
+    Ok(disp * (max_disp - min_disp) + min_disp)
 }
 
 /// The inverse of [`disp_to_depth`]: `s = (1/depth - 1/max_depth) / (1/min_depth - 1/max_depth)`.
@@ -54,4 +59,39 @@ pub fn depth_to_disp(depth: &Tensor, min_depth: f64, max_depth: f64) -> Result<T
     }
     let (min_disp, max_disp) = (1.0 / max_depth, 1.0 / min_depth);
     Ok((depth.reciprocal() - min_disp) / (max_disp - min_disp))
+}
+
+/// Depth with the global scale taken out (Wang et al., CVPR 2018, "Learning depth from monocular
+/// videos using direct methods"): each image's inverse depth `x = 1/max_depth + (1/min_depth -
+/// 1/max_depth) s` (the bounded map of [`disp_to_depth`]) is divided by its spatial mean, and
+/// `depth = mean_depth / (x / mean_{h,w}(x)) = mean_depth * mean_{h,w}(x) / x`.
+///
+/// `disp` is (B, 1, H, W); each of the B images gets its own mean. The result has harmonic mean
+/// `mean_depth` over every image, whatever the network's overall level of `s`: a photometric loss on a
+/// warp with this depth cannot change the scale of the depth (that is left to the pose's translation),
+/// so it cannot push the sigmoid to a bound everywhere. Gradients flow through the mean. Errors as
+/// [`disp_to_depth`], when `disp` is not 4-D, or unless `mean_depth` is finite and positive.
+pub fn mean_normalised_depth(
+    disp: &Tensor,
+    min_depth: f64,
+    max_depth: f64,
+    mean_depth: f64,
+) -> Result<Tensor> {
+    if !(mean_depth.is_finite() && mean_depth > 0.0) {
+        return Err(WarpError::InvalidValue {
+            arg: "mean_depth",
+            value: mean_depth,
+            reason: "must be finite and positive",
+        });
+    }
+    if disp.dim() != 4 {
+        return Err(WarpError::Shape {
+            arg: "disp",
+            expected: "(B, 1, H, W)".to_string(),
+            got: disp.size(),
+        });
+    }
+    let inverse = scaled_disparity(disp, min_depth, max_depth)?;
+    let mean = inverse.mean_dim(Some(&[1i64, 2, 3][..]), true, inverse.kind());
+    Ok((mean / inverse) * mean_depth)
 }

@@ -113,6 +113,15 @@ pub struct ModelConfig {
     pub vgg_width: i64,
     /// Pyramid scales used by the losses (Eq. 13 over all scales; monodepth2: 4).
     pub scales: usize,
+    /// Factor on the pose regressor's outputs, `p = pose_scale * regressor(h)` (SfMLearner and
+    /// monodepth2: 0.01). Depth and translation are learnt only up to a common factor, so this sets
+    /// the translation the net starts from relative to the depth net's initial depth.
+    #[serde(default = "default_pose_scale")]
+    pub pose_scale: f64,
+}
+
+fn default_pose_scale() -> f64 {
+    fogvo_nets::POSE_SCALE
 }
 
 /// The variant switches (Section 4.C, DESIGN.md "Variants").
@@ -189,6 +198,13 @@ pub struct LossConfig {
     /// 128x416 run, every scale did.
     #[serde(default)]
     pub full_resolution_scales: bool,
+    /// `0` (the default): the warps use DESIGN.md's bounded depth, `disp_to_depth(s)`. `c > 0`: they
+    /// use `fogvo_warp::mean_normalised_depth(s, c)`, each image's inverse depth divided by its mean and
+    /// the depth scaled to harmonic mean `c` (Wang et al. 2018), so the image losses cannot move the
+    /// depth net's global scale (docs/METHOD.md, item 13; docs/RESULTS.md, section 3). Evaluation is
+    /// unaffected: depth is median-scaled and poses scale-aligned there.
+    #[serde(default)]
+    pub normalised_mean_depth: f64,
 }
 
 /// Adam settings (generator and discriminator have separate optimisers).
@@ -291,6 +307,16 @@ impl TrainConfig {
             bail!(
                 "model.decoder_channels needs 5 entries, got {}",
                 m.decoder_channels.len()
+            );
+        }
+        let c = self.loss.normalised_mean_depth;
+        if !(c.is_finite() && c >= 0.0) {
+            bail!("loss.normalised_mean_depth must be 0 (off) or a positive number, got {c}");
+        }
+        if !(m.pose_scale.is_finite() && m.pose_scale > 0.0) {
+            bail!(
+                "model.pose_scale must be a positive number, got {}",
+                m.pose_scale
             );
         }
         if !(1..=4).contains(&m.scales) {
@@ -444,8 +470,16 @@ mod tests {
         let mut bad = cfg.clone();
         bad.data.snippet_length = 1;
         assert!(bad.validate().is_err());
-        let mut bad = cfg;
+        let mut bad = cfg.clone();
         bad.loss.cycle = -1.0;
         assert!(bad.validate().is_err());
+        let mut bad = cfg.clone();
+        bad.loss.normalised_mean_depth = -0.1;
+        let err = format!("{:#}", bad.validate().unwrap_err());
+        assert!(err.contains("loss.normalised_mean_depth"), "{err}");
+        let mut bad = cfg;
+        bad.model.pose_scale = 0.0;
+        let err = format!("{:#}", bad.validate().unwrap_err());
+        assert!(err.contains("model.pose_scale"), "{err}");
     }
 }

@@ -27,7 +27,7 @@ use fogvo_losses::{
     lsgan_discriminator_loss, lsgan_generator_loss, perceptual_loss, pose_cycle_loss,
     smoothness_scale_weight,
 };
-use fogvo_warp::{MAX_DEPTH, MIN_DEPTH, disp_to_depth, reconstruct, se3};
+use fogvo_warp::{MAX_DEPTH, MIN_DEPTH, disp_to_depth, mean_normalised_depth, reconstruct, se3};
 
 use super::adam::Adam;
 use super::config::TrainConfig;
@@ -199,10 +199,9 @@ pub fn generator_pass(
         let pre = imgs.narrow(1, 0, n).reshape([b * n, 3, h_s, w_s]);
         let cur = imgs.narrow(1, 1, n).reshape([b * n, 3, h_s, w_s]);
         let disp5 = disp.view([b, l, 1, h_s, w_s]);
-        let d_pre = disp_to_depth(
+        let d_pre = warp_depth(
             &disp5.narrow(1, 0, n).reshape([b * n, 1, h_s, w_s]),
-            MIN_DEPTH,
-            MAX_DEPTH,
+            lw.normalised_mean_depth,
         )?;
         let k_s = per_pair(&scale_intrinsics(&batch.k, h, w, h_s, w_s), n);
         let rec = reconstruct(&cur, &d_pre, &t_f, &k_s)?;
@@ -297,6 +296,17 @@ pub fn generator_pass(
             coarse.iter().sum::<f64>() / coarse.len() as f64,
         );
     }
+    for (s, d) in depth_out.disparities.iter().enumerate().skip(1) {
+        diagnostics.insert(
+            format!("disp_mean_s{s}"),
+            d.detach().mean(Kind::Float).double_value(&[]),
+        );
+    }
+    // Scale watch: depth and translation are only fixed up to a common factor, so a depth net
+    // pinned at a bound usually shows as a translation that shrinks or grows with it.
+    let (rot_f, trans_f) = pose_norms(&p_f.detach());
+    diagnostics.insert("pose_rot_fwd".to_string(), rot_f);
+    diagnostics.insert("pose_trans_fwd".to_string(), trans_f);
 
     if m.backward_half {
         // Backward half: pose from (Î_pre, I_cur), each pair as its own two-frame snippet.
@@ -319,6 +329,9 @@ pub fn generator_pass(
             .forward_t(&pairs, true)
             .context("pose network (backward half)")?;
         let p_b = pose_b.poses.reshape([b * n, 6]);
+        let (rot_b, trans_b) = pose_norms(&p_b.detach());
+        diagnostics.insert("pose_rot_bwd".to_string(), rot_b);
+        diagnostics.insert("pose_trans_bwd".to_string(), trans_b);
         let t_b_inv = se3::invert(&se3::pose_vec_to_matrix(&p_b)?)?;
         let mut photometric_b = Vec::new();
         let mut mask_reg_b = Vec::new();
@@ -327,10 +340,9 @@ pub fn generator_pass(
             let disp = &disp_at_loss[s];
             let (h_s, w_s) = (disp.size()[2], disp.size()[3]);
             let disp5 = disp.view([b, l, 1, h_s, w_s]);
-            let d_cur = disp_to_depth(
+            let d_cur = warp_depth(
                 &disp5.narrow(1, 1, n).reshape([b * n, 1, h_s, w_s]),
-                MIN_DEPTH,
-                MAX_DEPTH,
+                lw.normalised_mean_depth,
             )?;
             let d_cur = if m.backward_depth_grad {
                 d_cur
@@ -623,4 +635,24 @@ fn saturated_share(d: &Tensor) -> f64 {
         .to_kind(Kind::Float)
         .mean(Kind::Float)
         .double_value(&[])
+}
+
+/// Mean Euclidean norms of the rotation (axis-angle, rad) and translation parts of poses (N, 6).
+fn pose_norms(p: &Tensor) -> (f64, f64) {
+    let norm = |t: Tensor| {
+        t.norm_scalaropt_dim(2, [1i64], false)
+            .mean(Kind::Float)
+            .double_value(&[])
+    };
+    (norm(p.narrow(1, 0, 3)), norm(p.narrow(1, 3, 3)))
+}
+
+/// The depth the warps use from sigmoid disparities `disp` (N, 1, H, W): DESIGN.md's bounded map,
+/// or with `mean_depth > 0` the mean-normalised one (`[loss] normalised_mean_depth`).
+fn warp_depth(disp: &Tensor, mean_depth: f64) -> Result<Tensor> {
+    Ok(if mean_depth > 0.0 {
+        mean_normalised_depth(disp, MIN_DEPTH, MAX_DEPTH, mean_depth)?
+    } else {
+        disp_to_depth(disp, MIN_DEPTH, MAX_DEPTH)?
+    })
 }

@@ -9,8 +9,8 @@ use tch::{Device, Tensor};
 
 use fogvo_nets::{
     ClearImageNet, DecoderConfig, DepthNet, Discriminator, DiscriminatorConfig, EncoderConfig,
-    EncoderDecoderConfig, LEAKY_SLOPE, LoadOptions, MultiTaskDepthNet, POSE_SCALE, PoseNet,
-    PoseNetConfig, Vgg16Features, VggConfig, WeightsInit, load_or_random,
+    EncoderDecoderConfig, LEAKY_SLOPE, LoadOptions, MultiTaskDepthNet, PoseNet, PoseNetConfig,
+    Vgg16Features, VggConfig, WeightsInit, load_or_random,
 };
 
 use super::config::TrainConfig;
@@ -136,7 +136,7 @@ pub fn pose_config(cfg: &TrainConfig) -> Result<PoseNetConfig> {
         lstm_layers: m.lstm_layers,
         predict_masks: cfg.method.explainability_mask,
         mask_decoder: dec,
-        pose_scale: POSE_SCALE,
+        pose_scale: m.pose_scale,
     })
 }
 

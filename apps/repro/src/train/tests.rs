@@ -366,26 +366,50 @@ fn eval_of_a_few_step_checkpoint_writes_well_formed_files_and_metrics() {
     assert_eq!(cv.ate.count, 6);
 }
 
+/// Options of `[loss]` that change the warp: each must change the forward photometric loss of one
+/// step (same nets, same batch) and keep every term finite.
 #[test]
-fn full_resolution_scales_changes_the_coarse_terms_and_stays_finite() {
+fn warp_options_change_the_photometric_loss_and_stay_finite() {
     let _g = rng_lock();
     let dir = tempfile::tempdir().unwrap();
     let root = world(dir.path());
+    let options: [(&str, fn(&mut TrainConfig)); 3] = [
+        ("defaults", |_| {}),
+        // Only the coarse scales' losses differ (scale 0 is full size either way).
+        ("full_resolution_scales", |c| {
+            c.loss.full_resolution_scales = true
+        }),
+        ("normalised_mean_depth", |c| {
+            c.loss.normalised_mean_depth = 0.1
+        }),
+    ];
     let mut photometric = Vec::new();
-    for full in [false, true] {
+    for (name, set) in options {
         let mut cfg = tiny("complete");
-        cfg.loss.full_resolution_scales = full;
+        set(&mut cfg);
         let mut t = Trainer::new(&cfg, Device::Cpu, None).unwrap();
         let batch = world_batch(&root, &cfg, 0);
         let (losses, _) = t.train_step(&batch).unwrap();
         for (k, v) in &losses.values {
-            assert!(v.is_finite(), "full_resolution_scales = {full}: {k} = {v}");
+            assert!(v.is_finite(), "{name}: {k} = {v}");
         }
-        photometric.push(losses.values["photometric_fwd"]);
+        for k in [
+            "pose_trans_fwd",
+            "pose_rot_fwd",
+            "pose_trans_bwd",
+            "disp_mean_s3",
+        ] {
+            assert!(
+                losses.values[k].is_finite() && losses.values[k] >= 0.0,
+                "{name}: {k}"
+            );
+        }
+        photometric.push((name, losses.values["photometric_fwd"]));
     }
-    // Same nets, same batch: only the coarse scales' losses differ (scale 0 is full size either way).
-    assert!(
-        (photometric[0] - photometric[1]).abs() > 1e-6,
-        "the option changed nothing: {photometric:?}"
-    );
+    for (name, v) in &photometric[1..] {
+        assert!(
+            (v - photometric[0].1).abs() > 1e-6,
+            "{name} changed nothing: {photometric:?}"
+        );
+    }
 }

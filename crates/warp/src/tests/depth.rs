@@ -2,7 +2,7 @@ use proptest::prelude::*;
 use tch::{Device, Kind, Tensor};
 
 use super::{max_abs_diff, t64, values};
-use crate::{MAX_DEPTH, MIN_DEPTH, WarpError, depth_to_disp, disp_to_depth};
+use crate::{MAX_DEPTH, MIN_DEPTH, WarpError, depth_to_disp, disp_to_depth, mean_normalised_depth};
 
 #[test]
 fn disp_to_depth_end_points_and_midpoint() {
@@ -36,6 +36,27 @@ fn disp_to_depth_rejects_bad_ranges_and_integer_input() {
     ));
 }
 
+#[test]
+fn mean_normalised_depth_known_answer_and_errors() {
+    // Two images of two pixels: s = (0, 1) and (0.5, 0.5).
+    let s = t64(&[0.0, 1.0, 0.5, 0.5], &[2, 1, 1, 2]);
+    let d = values(&mean_normalised_depth(&s, MIN_DEPTH, MAX_DEPTH, 2.0).unwrap());
+    // Image 0: x = (0.01, 10), mean 5.005, depth = 2 * 5.005 / x; image 1: constant, depth 2.
+    let want = [2.0 * 5.005 / 0.01, 2.0 * 5.005 / 10.0, 2.0, 2.0];
+    assert!(max_abs_diff(&d, &want) < 1e-9, "{d:?} vs {want:?}");
+    assert!(matches!(
+        mean_normalised_depth(&s, MIN_DEPTH, MAX_DEPTH, 0.0),
+        Err(WarpError::InvalidValue {
+            arg: "mean_depth",
+            ..
+        })
+    ));
+    assert!(matches!(
+        mean_normalised_depth(&t64(&[0.5], &[1]), MIN_DEPTH, MAX_DEPTH, 1.0),
+        Err(WarpError::Shape { arg: "disp", .. })
+    ));
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(32))]
 
@@ -48,5 +69,22 @@ proptest! {
         prop_assert!(d.iter().all(|&x| (MIN_DEPTH - 1e-12..=MAX_DEPTH + 1e-9).contains(&x)));
         let back = values(&depth_to_disp(&t64(&d, &[8]), MIN_DEPTH, MAX_DEPTH).unwrap());
         prop_assert!(max_abs_diff(&back, &s) < 1e-12);
+    }
+
+    #[test]
+    fn mean_normalised_depth_ignores_the_disparity_level(
+        s in prop::collection::vec(0.05f64..=0.95, 6),
+        c in 0.05f64..10.0,
+    ) {
+        // Harmonic mean c, and the same result for a disparity map and one whose inverse depth is
+        // a multiple of it (x -> k x): the level of s carries no information.
+        let d = values(&mean_normalised_depth(&t64(&s, &[1, 1, 2, 3]), MIN_DEPTH, MAX_DEPTH, c).unwrap());
+        let harmonic = d.len() as f64 / d.iter().map(|v| 1.0 / v).sum::<f64>();
+        prop_assert!((harmonic - c).abs() < 1e-9 * c);
+        let (lo, hi) = (1.0 / MAX_DEPTH, 1.0 / MIN_DEPTH);
+        let k = 0.5;
+        let scaled: Vec<f64> = s.iter().map(|v| ((lo + (hi - lo) * v) * k - lo) / (hi - lo)).collect();
+        let d2 = values(&mean_normalised_depth(&t64(&scaled, &[1, 1, 2, 3]), MIN_DEPTH, MAX_DEPTH, c).unwrap());
+        prop_assert!(max_abs_diff(&d, &d2) < 1e-9 * c.max(1.0) * 100.0);
     }
 }
