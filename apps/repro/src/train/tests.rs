@@ -374,13 +374,16 @@ fn warp_options_change_the_photometric_loss_and_stay_finite() {
     let dir = tempfile::tempdir().unwrap();
     let root = world(dir.path());
     let options: [(&str, fn(&mut TrainConfig)); 3] = [
-        ("defaults", |_| {}),
+        ("configs' defaults", |c| {
+            assert!(c.loss.normalised_mean_depth > 0.0)
+        }),
         // Only the coarse scales' losses differ (scale 0 is full size either way).
         ("full_resolution_scales", |c| {
             c.loss.full_resolution_scales = true
         }),
-        ("normalised_mean_depth", |c| {
-            c.loss.normalised_mean_depth = 0.1
+        // The configs use the mean-normalised depth; 0 is DESIGN.md's bounded depth.
+        ("normalised_mean_depth = 0", |c| {
+            c.loss.normalised_mean_depth = 0.0
         }),
     ];
     let mut photometric = Vec::new();
