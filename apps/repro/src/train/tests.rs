@@ -366,6 +366,9 @@ fn eval_of_a_few_step_checkpoint_writes_well_formed_files_and_metrics() {
     assert_eq!(cv.ate.count, 6);
 }
 
+/// Sets one option of a config.
+type SetOption = fn(&mut TrainConfig);
+
 /// Options of `[loss]` that change the warp: each must change the forward photometric loss of one
 /// step (same nets, same batch) and keep every term finite.
 #[test]
@@ -373,7 +376,7 @@ fn warp_options_change_the_photometric_loss_and_stay_finite() {
     let _g = rng_lock();
     let dir = tempfile::tempdir().unwrap();
     let root = world(dir.path());
-    let options: [(&str, fn(&mut TrainConfig)); 3] = [
+    let options: [(&str, SetOption); 3] = [
         ("configs' defaults", |c| {
             assert!(c.loss.normalised_mean_depth > 0.0)
         }),
