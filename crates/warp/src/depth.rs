@@ -61,21 +61,33 @@ pub fn depth_to_disp(depth: &Tensor, min_depth: f64, max_depth: f64) -> Result<T
     Ok((depth.reciprocal() - min_disp) / (max_disp - min_disp))
 }
 
-/// Depth with the global scale taken out (Wang et al., CVPR 2018, "Learning depth from monocular
-/// videos using direct methods"): each image's inverse depth `x = 1/max_depth + (1/min_depth -
-/// 1/max_depth) s` (the bounded map of [`disp_to_depth`]) is divided by its spatial mean, and
-/// `depth = mean_depth / (x / mean_{h,w}(x)) = mean_depth * mean_{h,w}(x) / x`.
+/// Which pixels share the mean of [`mean_normalised_depth`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MeanOver {
+    /// Each image has its own mean: every image's depth has harmonic mean `mean_depth`, so the
+    /// ratio of two images' depth levels is lost (Wang et al. 2018).
+    Image,
+    /// One mean over every pixel of the batch: the batch's depth has harmonic mean `mean_depth`, and
+    /// the network's ratios between images are kept.
+    Batch,
+}
+
+/// Depth with the global scale taken out (after Wang et al., CVPR 2018, "Learning depth from
+/// monocular videos using direct methods"): the inverse depth `x = 1/max_depth + (1/min_depth -
+/// 1/max_depth) s` (the bounded map of [`disp_to_depth`]) is divided by its mean `m` over each image
+/// ([`MeanOver::Image`]) or over the whole batch ([`MeanOver::Batch`]), and
+/// `depth = mean_depth / (x / m) = mean_depth * m / x`.
 ///
-/// `disp` is (B, 1, H, W); each of the B images gets its own mean. The result has harmonic mean
-/// `mean_depth` over every image, whatever the network's overall level of `s`: a photometric loss on a
-/// warp with this depth cannot change the scale of the depth (that is left to the pose's translation),
-/// so it cannot push the sigmoid to a bound everywhere. Gradients flow through the mean. Errors as
+/// `disp` is (B, 1, H, W). A photometric loss on a warp with this depth cannot change the common
+/// scale of the depths it normalises together (that is left to the pose's translation), so it cannot
+/// push the sigmoid to a bound everywhere. Gradients flow through the mean. Errors as
 /// [`disp_to_depth`], when `disp` is not 4-D, or unless `mean_depth` is finite and positive.
 pub fn mean_normalised_depth(
     disp: &Tensor,
     min_depth: f64,
     max_depth: f64,
     mean_depth: f64,
+    over: MeanOver,
 ) -> Result<Tensor> {
     if !(mean_depth.is_finite() && mean_depth > 0.0) {
         return Err(WarpError::InvalidValue {
@@ -92,6 +104,10 @@ pub fn mean_normalised_depth(
         });
     }
     let inverse = scaled_disparity(disp, min_depth, max_depth)?;
-    let mean = inverse.mean_dim(Some(&[1i64, 2, 3][..]), true, inverse.kind());
+    let dims: &[i64] = match over {
+        MeanOver::Image => &[1, 2, 3],
+        MeanOver::Batch => &[0, 1, 2, 3],
+    };
+    let mean = inverse.mean_dim(Some(dims), true, inverse.kind());
     Ok((mean / inverse) * mean_depth)
 }

@@ -9,8 +9,9 @@
 //!   reconstruction of the paper's Eq. 1: `p_src ~ K T_src_tgt D_tgt(p_tgt) K^-1 p_tgt`, bilinear
 //!   sampling with border padding and `align_corners = true`.
 //! * [`disp_to_depth`]: `depth = 1 / (1/max + (1/min - 1/max) s)`.
-//! * [`mean_normalised_depth`]: the same with each image's inverse depth divided by its mean,
-//!   `depth = c mean(x) / x` (Wang et al. 2018), so a loss cannot move the global depth scale.
+//! * [`mean_normalised_depth`]: the same with the inverse depth divided by its mean over each image
+//!   or over the batch ([`MeanOver`]), `depth = c mean(x) / x` (after Wang et al. 2018), so a loss
+//!   cannot move the global depth scale.
 //!
 //! Conventions: NCHW, depth in metres, integer pixel centres (`u = 0..W-1`), `T_src_tgt` maps
 //! target-frame points to the source frame.
@@ -41,7 +42,9 @@ pub mod se3;
 pub use camera::{
     MIN_PROJECTED_DEPTH, Projection, backproject, pixel_grid, pixel_to_grid, project,
 };
-pub use depth::{MAX_DEPTH, MIN_DEPTH, depth_to_disp, disp_to_depth, mean_normalised_depth};
+pub use depth::{
+    MAX_DEPTH, MIN_DEPTH, MeanOver, depth_to_disp, disp_to_depth, mean_normalised_depth,
+};
 pub use error::{Result, WarpError};
 pub use intrinsics::Intrinsics;
 pub use reconstruct::{

@@ -205,6 +205,31 @@ pub struct LossConfig {
     /// unaffected: depth is median-scaled and poses scale-aligned there.
     #[serde(default)]
     pub normalised_mean_depth: f64,
+    /// Which pixels share the mean of `normalised_mean_depth`: `image` (each image its own, as Wang et
+    /// al.; the default, so run folders written before this key load unchanged) or `batch` (one mean for
+    /// all the frames a warp sees, keeping the depth net's ratios between images).
+    #[serde(default)]
+    pub normalise_over: NormaliseOver,
+}
+
+/// `[loss] normalise_over`: the mean of the mean-normalised depth is per `image` or per `batch`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum NormaliseOver {
+    /// Each image separately (`fogvo_warp::MeanOver::Image`).
+    #[default]
+    Image,
+    /// All frames of the warp's batch together (`fogvo_warp::MeanOver::Batch`).
+    Batch,
+}
+
+impl From<NormaliseOver> for fogvo_warp::MeanOver {
+    fn from(n: NormaliseOver) -> Self {
+        match n {
+            NormaliseOver::Image => fogvo_warp::MeanOver::Image,
+            NormaliseOver::Batch => fogvo_warp::MeanOver::Batch,
+        }
+    }
 }
 
 /// Adam settings (generator and discriminator have separate optimisers).

@@ -30,7 +30,7 @@ use fogvo_losses::{
 use fogvo_warp::{MAX_DEPTH, MIN_DEPTH, disp_to_depth, mean_normalised_depth, reconstruct, se3};
 
 use super::adam::Adam;
-use super::config::TrainConfig;
+use super::config::{LossConfig, TrainConfig};
 use super::model::Networks;
 
 /// A training batch: snippets `frames` (B, L, 3, H, W) RGB in [0, 1] and intrinsics `k` (B, 3, 3)
@@ -199,10 +199,7 @@ pub fn generator_pass(
         let pre = imgs.narrow(1, 0, n).reshape([b * n, 3, h_s, w_s]);
         let cur = imgs.narrow(1, 1, n).reshape([b * n, 3, h_s, w_s]);
         let disp5 = disp.view([b, l, 1, h_s, w_s]);
-        let d_pre = warp_depth(
-            &disp5.narrow(1, 0, n).reshape([b * n, 1, h_s, w_s]),
-            lw.normalised_mean_depth,
-        )?;
+        let d_pre = warp_depth(&disp5.narrow(1, 0, n).reshape([b * n, 1, h_s, w_s]), lw)?;
         let k_s = per_pair(&scale_intrinsics(&batch.k, h, w, h_s, w_s), n);
         let rec = reconstruct(&cur, &d_pre, &t_f, &k_s)?;
         let valid = lw.valid_mask.then_some(&rec.valid);
@@ -340,10 +337,7 @@ pub fn generator_pass(
             let disp = &disp_at_loss[s];
             let (h_s, w_s) = (disp.size()[2], disp.size()[3]);
             let disp5 = disp.view([b, l, 1, h_s, w_s]);
-            let d_cur = warp_depth(
-                &disp5.narrow(1, 1, n).reshape([b * n, 1, h_s, w_s]),
-                lw.normalised_mean_depth,
-            )?;
+            let d_cur = warp_depth(&disp5.narrow(1, 1, n).reshape([b * n, 1, h_s, w_s]), lw)?;
             let d_cur = if m.backward_depth_grad {
                 d_cur
             } else {
@@ -647,11 +641,12 @@ fn pose_norms(p: &Tensor) -> (f64, f64) {
     (norm(p.narrow(1, 0, 3)), norm(p.narrow(1, 3, 3)))
 }
 
-/// The depth the warps use from sigmoid disparities `disp` (N, 1, H, W): DESIGN.md's bounded map,
-/// or with `mean_depth > 0` the mean-normalised one (`[loss] normalised_mean_depth`).
-fn warp_depth(disp: &Tensor, mean_depth: f64) -> Result<Tensor> {
-    Ok(if mean_depth > 0.0 {
-        mean_normalised_depth(disp, MIN_DEPTH, MAX_DEPTH, mean_depth)?
+/// The depth the warps use from sigmoid disparities `disp` (N, 1, H, W): DESIGN.md's bounded map, or
+/// with `[loss] normalised_mean_depth > 0` the mean-normalised one (docs/METHOD.md, item 13).
+fn warp_depth(disp: &Tensor, lw: &LossConfig) -> Result<Tensor> {
+    let c = lw.normalised_mean_depth;
+    Ok(if c > 0.0 {
+        mean_normalised_depth(disp, MIN_DEPTH, MAX_DEPTH, c, lw.normalise_over.into())?
     } else {
         disp_to_depth(disp, MIN_DEPTH, MAX_DEPTH)?
     })

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use tch::{Device, Tensor};
 
-use super::config::TrainConfig;
+use super::config::{NormaliseOver, TrainConfig};
 use super::cycle::Batch;
 use super::data::SnippetDataset;
 use super::{TrainArgs, Trainer};
@@ -376,9 +376,11 @@ fn warp_options_change_the_photometric_loss_and_stay_finite() {
     let _g = rng_lock();
     let dir = tempfile::tempdir().unwrap();
     let root = world(dir.path());
-    let options: [(&str, SetOption); 3] = [
+    let options: [(&str, SetOption); 4] = [
         ("configs' defaults", |c| {
-            assert!(c.loss.normalised_mean_depth > 0.0)
+            assert!(
+                c.loss.normalised_mean_depth > 0.0 && c.loss.normalise_over == NormaliseOver::Image
+            )
         }),
         // Only the coarse scales' losses differ (scale 0 is full size either way).
         ("full_resolution_scales", |c| {
@@ -387,6 +389,9 @@ fn warp_options_change_the_photometric_loss_and_stay_finite() {
         // The configs use the mean-normalised depth; 0 is DESIGN.md's bounded depth.
         ("normalised_mean_depth = 0", |c| {
             c.loss.normalised_mean_depth = 0.0
+        }),
+        ("normalise_over = batch", |c| {
+            c.loss.normalise_over = NormaliseOver::Batch
         }),
     ];
     let mut photometric = Vec::new();

@@ -2,7 +2,9 @@ use proptest::prelude::*;
 use tch::{Device, Kind, Tensor};
 
 use super::{max_abs_diff, t64, values};
-use crate::{MAX_DEPTH, MIN_DEPTH, WarpError, depth_to_disp, disp_to_depth, mean_normalised_depth};
+use crate::{
+    MAX_DEPTH, MIN_DEPTH, MeanOver, WarpError, depth_to_disp, disp_to_depth, mean_normalised_depth,
+};
 
 #[test]
 fn disp_to_depth_end_points_and_midpoint() {
@@ -38,21 +40,42 @@ fn disp_to_depth_rejects_bad_ranges_and_integer_input() {
 
 #[test]
 fn mean_normalised_depth_known_answer_and_errors() {
-    // Two images of two pixels: s = (0, 1) and (0.5, 0.5).
-    let s = t64(&[0.0, 1.0, 0.5, 0.5], &[2, 1, 1, 2]);
-    let d = values(&mean_normalised_depth(&s, MIN_DEPTH, MAX_DEPTH, 2.0).unwrap());
-    // Image 0: x = (0.01, 10), mean 5.005, depth = 2 * 5.005 / x; image 1: constant, depth 2.
+    // Two images of two pixels: s = (0, 1) and (1, 1), so x = (0.01, 10) and (10, 10).
+    let s = t64(&[0.0, 1.0, 1.0, 1.0], &[2, 1, 1, 2]);
+    let per_image =
+        values(&mean_normalised_depth(&s, MIN_DEPTH, MAX_DEPTH, 2.0, MeanOver::Image).unwrap());
+    // Means 5.005 and 10: depth = 2 m / x.
     let want = [2.0 * 5.005 / 0.01, 2.0 * 5.005 / 10.0, 2.0, 2.0];
-    assert!(max_abs_diff(&d, &want) < 1e-9, "{d:?} vs {want:?}");
+    assert!(
+        max_abs_diff(&per_image, &want) < 1e-9,
+        "{per_image:?} vs {want:?}"
+    );
+    let batch =
+        values(&mean_normalised_depth(&s, MIN_DEPTH, MAX_DEPTH, 2.0, MeanOver::Batch).unwrap());
+    // One mean, 7.5025, for both images: the second image stays 1000x nearer than the first's far pixel.
+    let m = (0.01 + 10.0 + 10.0 + 10.0) / 4.0;
+    let want = [
+        2.0 * m / 0.01,
+        2.0 * m / 10.0,
+        2.0 * m / 10.0,
+        2.0 * m / 10.0,
+    ];
+    assert!(max_abs_diff(&batch, &want) < 1e-9, "{batch:?} vs {want:?}");
     assert!(matches!(
-        mean_normalised_depth(&s, MIN_DEPTH, MAX_DEPTH, 0.0),
+        mean_normalised_depth(&s, MIN_DEPTH, MAX_DEPTH, 0.0, MeanOver::Batch),
         Err(WarpError::InvalidValue {
             arg: "mean_depth",
             ..
         })
     ));
     assert!(matches!(
-        mean_normalised_depth(&t64(&[0.5], &[1]), MIN_DEPTH, MAX_DEPTH, 1.0),
+        mean_normalised_depth(
+            &t64(&[0.5], &[1]),
+            MIN_DEPTH,
+            MAX_DEPTH,
+            1.0,
+            MeanOver::Image
+        ),
         Err(WarpError::Shape { arg: "disp", .. })
     ));
 }
@@ -73,18 +96,27 @@ proptest! {
 
     #[test]
     fn mean_normalised_depth_ignores_the_disparity_level(
-        s in prop::collection::vec(0.05f64..=0.95, 6),
+        s in prop::collection::vec(0.05f64..=0.95, 12),
         c in 0.05f64..10.0,
+        k in 0.3f64..1.0,
     ) {
-        // Harmonic mean c, and the same result for a disparity map and one whose inverse depth is
-        // a multiple of it (x -> k x): the level of s carries no information.
-        let d = values(&mean_normalised_depth(&t64(&s, &[1, 1, 2, 3]), MIN_DEPTH, MAX_DEPTH, c).unwrap());
-        let harmonic = d.len() as f64 / d.iter().map(|v| 1.0 / v).sum::<f64>();
-        prop_assert!((harmonic - c).abs() < 1e-9 * c);
+        // Two images of 2x3 pixels. Image mode: every image has harmonic mean c. Batch mode: the
+        // batch has. Both: multiplying every inverse depth by k (x -> k x, a lower disparity
+        // level) changes nothing.
         let (lo, hi) = (1.0 / MAX_DEPTH, 1.0 / MIN_DEPTH);
-        let k = 0.5;
         let scaled: Vec<f64> = s.iter().map(|v| ((lo + (hi - lo) * v) * k - lo) / (hi - lo)).collect();
-        let d2 = values(&mean_normalised_depth(&t64(&scaled, &[1, 1, 2, 3]), MIN_DEPTH, MAX_DEPTH, c).unwrap());
-        prop_assert!(max_abs_diff(&d, &d2) < 1e-9 * c.max(1.0) * 100.0);
+        let harmonic = |d: &[f64]| d.len() as f64 / d.iter().map(|v| 1.0 / v).sum::<f64>();
+        for over in [MeanOver::Image, MeanOver::Batch] {
+            let run = |s: &[f64]| values(&mean_normalised_depth(&t64(s, &[2, 1, 2, 3]), MIN_DEPTH, MAX_DEPTH, c, over).unwrap());
+            let d = run(&s);
+            match over {
+                MeanOver::Image => for img in d.chunks(6) {
+                    prop_assert!((harmonic(img) - c).abs() < 1e-9 * c);
+                },
+                MeanOver::Batch => prop_assert!((harmonic(&d) - c).abs() < 1e-9 * c),
+            }
+            let d2 = run(&scaled);
+            prop_assert!(max_abs_diff(&d, &d2) < 1e-7 * c.max(1.0));
+        }
     }
 }
