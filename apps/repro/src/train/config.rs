@@ -199,10 +199,11 @@ pub struct LossConfig {
     #[serde(default)]
     pub full_resolution_scales: bool,
     /// `0` (the default): the warps use DESIGN.md's bounded depth, `disp_to_depth(s)`. `c > 0`: they
-    /// use `fogvo_warp::mean_normalised_depth(s, c)`, each image's inverse depth divided by its mean and
-    /// the depth scaled to harmonic mean `c` (Wang et al. 2018), so the image losses cannot move the
-    /// depth net's global scale (docs/METHOD.md, item 13; docs/RESULTS.md, section 3). Evaluation is
-    /// unaffected: depth is median-scaled and poses scale-aligned there.
+    /// use `fogvo_warp::mean_normalised_depth(s, c)`: the inverse depth divided by its mean (over the
+    /// pixels `normalise_over` names) and the depth scaled to harmonic mean `c` (after Wang et al.
+    /// 2018), so the image losses cannot move the depth net's global scale (docs/METHOD.md, item 13;
+    /// docs/RESULTS.md, section 3). Evaluation is unaffected: depth is median-scaled and poses
+    /// scale-aligned there.
     #[serde(default)]
     pub normalised_mean_depth: f64,
     /// Which pixels share the mean of `normalised_mean_depth`: `image` (each image its own, as Wang et
