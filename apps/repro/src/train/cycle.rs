@@ -190,6 +190,10 @@ pub fn generator_pass(
     let mut cur_imgs: Vec<Tensor> = Vec::new();
     let mut k_scaled: Vec<Tensor> = Vec::new();
     let mut disp_at_loss: Vec<Tensor> = Vec::new(); // every frame's disparity at its loss size
+    // A pair's explainability mask at scale s, (B n, 1, H_s, W_s) at its loss size (both halves).
+    let loss_mask = |native: &Tensor, h_s: i64, w_s: i64| {
+        at_loss_size(native, lw.full_resolution_scales, h, w).reshape([b * n, 1, h_s, w_s])
+    };
     for s in 0..scales {
         let disp_native = &depth_out.disparities[s as usize];
         disp_at_loss.push(at_loss_size(disp_native, lw.full_resolution_scales, h, w));
@@ -203,14 +207,9 @@ pub fn generator_pass(
         let k_s = per_pair(&scale_intrinsics(&batch.k, h, w, h_s, w_s), n);
         let rec = reconstruct(&cur, &d_pre, &t_f, &k_s)?;
         let valid = lw.valid_mask.then_some(&rec.valid);
-        let mask = if m.explainability_mask {
-            let native = &pose_f.masks[s as usize];
-            Some(
-                at_loss_size(native, lw.full_resolution_scales, h, w).reshape([b * n, 1, h_s, w_s]),
-            )
-        } else {
-            None
-        };
+        let mask = m
+            .explainability_mask
+            .then(|| loss_mask(&pose_f.masks[s as usize], h_s, w_s));
         let view = SourceView {
             warped: &rec.warped,
             valid,
@@ -283,20 +282,20 @@ pub fn generator_pass(
             .mean(Kind::Float)
             .double_value(&[]),
     );
-    let coarse: Vec<f64> = depth_out.disparities[1..]
-        .iter()
-        .map(|d| saturated_share(&d.detach()))
-        .collect();
+    // The coarse heads (scales 1-3): each one's mean, and their mean saturated share.
+    let mut coarse = Vec::new();
+    for (s, d) in depth_out.disparities.iter().enumerate().skip(1) {
+        let d = d.detach();
+        diagnostics.insert(
+            format!("disp_mean_s{s}"),
+            d.mean(Kind::Float).double_value(&[]),
+        );
+        coarse.push(saturated_share(&d));
+    }
     if !coarse.is_empty() {
         diagnostics.insert(
             "disp_saturated_coarse".to_string(),
             coarse.iter().sum::<f64>() / coarse.len() as f64,
-        );
-    }
-    for (s, d) in depth_out.disparities.iter().enumerate().skip(1) {
-        diagnostics.insert(
-            format!("disp_mean_s{s}"),
-            d.detach().mean(Kind::Float).double_value(&[]),
         );
     }
     // Scale watch: depth and translation are only fixed up to a common factor, so a depth net
@@ -346,19 +345,9 @@ pub fn generator_pass(
             calls.backward_warp += 1;
             let rec = reconstruct(&input[s], &d_cur, &t_b_inv, &k_scaled[s])?;
             let valid = lw.valid_mask.then_some(&rec.valid);
-            let mask = if m.explainability_mask {
-                let native = &pose_b.masks[s];
-                Some(
-                    at_loss_size(native, lw.full_resolution_scales, h, w).reshape([
-                        b * n,
-                        1,
-                        h_s,
-                        w_s,
-                    ]),
-                )
-            } else {
-                None
-            };
+            let mask = m
+                .explainability_mask
+                .then(|| loss_mask(&pose_b.masks[s], h_s, w_s));
             let view = SourceView {
                 warped: &rec.warped,
                 valid,
