@@ -1,5 +1,6 @@
-//! monodepth2's decoder: 3x3 reflection-padded convolutions with ELU, nearest x2 up-sampling, skip
-//! concatenation, and sigmoid heads at four scales.
+//! monodepth2's decoder: 3x3 reflection-padded convolutions with ELU, x2 up-sampling (nearest, or
+//! aligned with the encoder's stride grid, [`Upsample`]), skip concatenation, and sigmoid heads at
+//! four scales.
 
 use crate::error::{NetsError, Result};
 use crate::layers::{Conv2d, ConvSpec, Pad, check_dims, conv2d};
@@ -16,6 +17,41 @@ const DECODER_PADDING: i64 = 1;
 /// Up-sampling factor between consecutive decoder stages.
 const UPSAMPLE: i64 = 2;
 
+/// How a decoder stage doubles the resolution of its input (B, C, H, W) to (B, C, 2H, 2W).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Upsample {
+    /// monodepth2's nearest neighbour: `y(2j) = y(2j + 1) = x(j)`. Since the encoder's stride-2
+    /// layers put coarse pixel `j` over fine pixel `2 j`, this moves the decoded content by half a
+    /// fine pixel to the right and down at every stage.
+    #[default]
+    Nearest,
+    /// Aligned with the encoder's stride grid: `y(2j) = x(j)`, `y(2j + 1) = (x(j) + x(j + 1)) / 2`,
+    /// the last row and column repeated ([`upsample_aligned_x2`]). Every output scale `s` then
+    /// lies on the grid `u = 2^s m` of the input (`fogvo_warp::PyramidGrid::Stride`).
+    Aligned,
+}
+
+/// The [`Upsample::Aligned`] x2 up-sampling: bilinear with `align_corners = true` from (H, W) to
+/// (2H - 1, 2W - 1), which puts input pixel `j` on output pixel `2 j`, then the last row and column
+/// replicated to reach (2H, 2W).
+pub fn upsample_aligned_x2(x: &Tensor) -> Result<Tensor> {
+    let (h, w) = match x.size()[..] {
+        [_, _, h, w] => (h, w),
+        _ => {
+            return Err(NetsError::Shape {
+                arg: "x",
+                expected: "(B, C, H, W)".into(),
+                got: x.size(),
+            });
+        }
+    };
+    Ok(
+        x.f_upsample_bilinear2d([2 * h - 1, 2 * w - 1], true, None, None)?
+            .f_replication_pad2d([0, 1, 0, 1])?,
+    )
+}
+
 /// Configuration of a [`Decoder`].
 #[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -26,6 +62,8 @@ pub struct DecoderConfig {
     pub out_channels: i64,
     /// Whether encoder features are concatenated as skips (monodepth2: yes).
     pub use_skips: bool,
+    /// How each stage doubles the resolution (monodepth2: nearest).
+    pub upsample: Upsample,
 }
 
 impl Default for DecoderConfig {
@@ -35,6 +73,7 @@ impl Default for DecoderConfig {
             channels: MONODEPTH2_DECODER_CHANNELS,
             out_channels: 1,
             use_skips: true,
+            upsample: Upsample::Nearest,
         }
     }
 }
@@ -46,6 +85,7 @@ impl DecoderConfig {
             channels: [4, 8, 16, 32, 64],
             out_channels: 1,
             use_skips: true,
+            upsample: Upsample::Nearest,
         }
     }
 
@@ -90,7 +130,7 @@ fn reflect_spec() -> ConvSpec {
 
 /// A monodepth2-style decoder over the five feature maps of a [`crate::ResNetEncoder`].
 ///
-/// For stage `i = 4, 3, 2, 1, 0`: `x = ELU(conv(x))`, `x = upsample_nearest_x2(x)`, concatenate the
+/// For stage `i = 4, 3, 2, 1, 0`: `x = ELU(conv(x))`, `x = upsample_x2(x)` ([`Upsample`]), concatenate the
 /// encoder feature `i - 1` (for i > 0), `x = ELU(conv(x))`; for `i < 4` the head is
 /// `sigmoid(conv3x3(x))`. Outputs (B, out_channels, H/2^s, W/2^s) for s = 0..3, scale 0 first,
 /// values in (0, 1). Parameters: `upconv_{i}_{0,1}.conv.{weight,bias}`, `head_{s}.{weight,bias}`.
@@ -168,8 +208,13 @@ impl Decoder {
         for (k, (first, second)) in self.upconvs.iter().enumerate() {
             let i = NUM_FEATURES - 1 - k;
             x = first.forward(&x)?;
-            let size = x.size();
-            x = x.f_upsample_nearest2d([size[2] * UPSAMPLE, size[3] * UPSAMPLE], None, None)?;
+            x = match self.config.upsample {
+                Upsample::Nearest => {
+                    let size = x.size();
+                    x.f_upsample_nearest2d([size[2] * UPSAMPLE, size[3] * UPSAMPLE], None, None)?
+                }
+                Upsample::Aligned => upsample_aligned_x2(&x)?,
+            };
             if self.config.use_skips && i > 0 {
                 x = Tensor::f_cat(&[&x, &features[i - 1]], 1)?;
             }

@@ -189,8 +189,8 @@ impl BatchNorm2d {
 /// A fully connected layer `y = x W^T + b`.
 #[derive(Debug)]
 pub(crate) struct Linear {
-    weight: Tensor,
-    bias: Tensor,
+    pub(crate) weight: Tensor,
+    pub(crate) bias: Tensor,
 }
 
 /// Creates `p/weight` (out, in) and `p/bias` (out) with PyTorch's default init.

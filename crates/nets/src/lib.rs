@@ -40,7 +40,9 @@ pub mod weights;
 #[cfg(test)]
 mod tests;
 
-pub use decoder::{Decoder, DecoderConfig, MONODEPTH2_DECODER_CHANNELS, NUM_SCALES};
+pub use decoder::{
+    Decoder, DecoderConfig, MONODEPTH2_DECODER_CHANNELS, NUM_SCALES, Upsample, upsample_aligned_x2,
+};
 pub use depth::{
     ClearImageNet, DECODER_PATH, DEPTH_DECODER_PATH, DepthNet, ENCODER_PATH, EncoderDecoderConfig,
     MultiTaskDepthNet, MultiTaskOutput, RGB_CHANNELS, SCALAR_MAP_CHANNELS,

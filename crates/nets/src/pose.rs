@@ -44,6 +44,12 @@ pub struct PoseNetConfig {
     pub mask_decoder: DecoderConfig,
     /// Scale of the regressed poses.
     pub pose_scale: f64,
+    /// When set, the last layer (`regressor`) starts with zero weights and the bias
+    /// `p0 / pose_scale`, so every pose starts at exactly `p0` (`[wx, wy, wz, tx, ty, tz]`) for every
+    /// input: no direction of motion is favoured by the random initialisation beyond `p0`. The
+    /// layer's random draws are still made and discarded, so every other parameter is as without
+    /// it. Default `None` (PyTorch's default initialisation, as SfMLearner and monodepth2).
+    pub initial_pose: Option<[f64; POSE_DOF as usize]>,
 }
 
 impl Default for PoseNetConfig {
@@ -62,6 +68,7 @@ impl Default for PoseNetConfig {
             predict_masks: true,
             mask_decoder: DecoderConfig::default(),
             pose_scale: POSE_SCALE,
+            initial_pose: None,
         }
     }
 }
@@ -82,6 +89,7 @@ impl PoseNetConfig {
             predict_masks: true,
             mask_decoder: DecoderConfig::tiny(),
             pose_scale: POSE_SCALE,
+            initial_pose: None,
         }
     }
 }
@@ -155,7 +163,27 @@ impl PoseNet {
             dropout: 0.0,
         };
         let lstm = BiLstm::new(&(path / "lstm"), &lstm_config)?;
-        let regressor = linear(&(path / "regressor"), 2 * config.lstm_hidden, POSE_DOF)?;
+        let mut regressor = linear(&(path / "regressor"), 2 * config.lstm_hidden, POSE_DOF)?;
+        if let Some(p0) = config.initial_pose {
+            if !(config.pose_scale.is_finite() && config.pose_scale != 0.0)
+                || p0.iter().any(|v| !v.is_finite())
+            {
+                return Err(NetsError::Config {
+                    field: "initial_pose",
+                    reason: format!(
+                        "{p0:?} needs finite values and a finite, non-zero pose_scale (got {})",
+                        config.pose_scale
+                    ),
+                });
+            }
+            let bias: Vec<f32> = p0.iter().map(|v| (v / config.pose_scale) as f32).collect();
+            let bias = Tensor::from_slice(&bias).to_device(regressor.bias.device());
+            tch::no_grad(|| -> Result<()> {
+                let _zeroed = regressor.weight.f_zero_()?;
+                regressor.bias.f_copy_(&bias)?;
+                Ok(())
+            })?;
+        }
         let mask_decoder = if config.predict_masks {
             let dc = config.mask_decoder.with_out_channels(1);
             Some(Decoder::new(&(path / "mask_decoder"), ch, &dc)?)

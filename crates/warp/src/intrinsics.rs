@@ -78,8 +78,22 @@ impl Intrinsics {
     }
 
     /// The intrinsics of the same camera after resizing its image from `from_w x from_h` to
-    /// `to_w x to_h` pixels (a pyramid level): `fx, cx *= to_w / from_w`, `fy, cy *= to_h / from_h`
-    /// (the monodepth2 / DESIGN.md convention).
+    /// `to_w x to_h` pixels (a dataset resize or a pyramid level), under the crate's integer
+    /// pixel-centre convention:
+    ///
+    /// `fx' = sx fx`, `cx' = sx (cx + 1/2) - 1/2`, `fy' = sy fy`, `cy' = sy (cy + 1/2) - 1/2`,
+    /// with `sx = to_w / from_w`, `sy = to_h / from_h`.
+    ///
+    /// This is the map of a centre-aligned resize (area averaging as in `adaptive_avg_pool2d`, a
+    /// filtered resize such as `image::imageops::resize`, bilinear with `align_corners = false`):
+    /// pixel `i` spans `[i - 1/2, i + 1/2]`, so the edges `-1/2` and `W - 1/2` of the old image
+    /// land on `-1/2` and `W' - 1/2` of the new one, and a pixel centre `u` lands on
+    /// `sx (u + 1/2) - 1/2`. Scaling `cx` by `sx` alone (monodepth2, SfMLearner) puts the
+    /// principal point `(1 - sx)/2` new pixels to the right of where it is; at pyramid level `s`
+    /// (`sx = 2^-s`) that is `(1 - 2^-s)/2` pixels, 0.44 px at level 3, and a warp at that level
+    /// then explains straight-ahead motion best with a sideways (leftward) translation
+    /// (docs/METHOD.md item 14).
+    /// Identity when the sizes are equal.
     ///
     /// Errors when a size is zero.
     pub fn resized(&self, from_w: usize, from_h: usize, to_w: usize, to_h: usize) -> Result<Self> {
@@ -88,8 +102,8 @@ impl Intrinsics {
         Ok(Self::new(
             self.fx * sx,
             self.fy * sy,
-            self.cx * sx,
-            self.cy * sy,
+            resized_centre(self.cx, sx),
+            resized_centre(self.cy, sy),
         ))
     }
 
@@ -152,4 +166,59 @@ fn matrix_tensor(m: &Matrix3<f64>, batch: usize, device: Device) -> Tensor {
         .to_device(device)
         .repeat([b, 1, 1])
         .to_kind(Kind::Float)
+}
+
+/// A principal-point coordinate after a centre-aligned resize by `s`: `s (c + 1/2) - 1/2`
+/// (see [`Intrinsics::resized`]).
+pub fn resized_centre(c: f64, s: f64) -> f64 {
+    s * (c + 0.5) - 0.5
+}
+
+/// The batched form of [`Intrinsics::resized`]: `k` (B, 3, 3) for `from_w x from_h` images, returned
+/// for `to_w x to_h` images (`fx, fy` scaled, `cx, cy` moved by [`resized_centre`]), on `k`'s
+/// device and kind.
+///
+/// Errors when a size is zero or `k` is not (B, 3, 3).
+pub fn resize_intrinsics(
+    k: &Tensor,
+    from_w: usize,
+    from_h: usize,
+    to_w: usize,
+    to_h: usize,
+) -> Result<Tensor> {
+    check_k(k)?;
+    let sx = check_dim("to_w", to_w)? / check_dim("from_w", from_w)?;
+    let sy = check_dim("to_h", to_h)? / check_dim("from_h", from_h)?;
+    // k' = k * scale + shift: rows 0 and 1 scale by sx and sy, the centre moves by s/2 - 1/2.
+    let scale = Tensor::from_slice(&[sx, sy, 1.0]).view([1, 3, 1]);
+    let shift = Tensor::from_slice(&[
+        0.0,
+        0.0,
+        0.5 * sx - 0.5,
+        0.0,
+        0.0,
+        0.5 * sy - 0.5,
+        0.0,
+        0.0,
+        0.0,
+    ])
+    .view([1, 3, 3]);
+    let (scale, shift) = (
+        scale.to_device(k.device()).to_kind(k.kind()),
+        shift.to_device(k.device()).to_kind(k.kind()),
+    );
+    Ok(k * scale + shift)
+}
+
+/// Checks that `k` is a batch of 3x3 matrices (B, 3, 3); the error names the argument `k`.
+pub(crate) fn check_k(k: &Tensor) -> Result<()> {
+    let size = k.size();
+    if size.len() != 3 || size[1] != 3 || size[2] != 3 {
+        return Err(WarpError::Shape {
+            arg: "k",
+            expected: "(B, 3, 3)".into(),
+            got: size,
+        });
+    }
+    Ok(())
 }

@@ -8,6 +8,9 @@
 //! * [`backproject`], [`project`], [`pixel_to_grid`] and [`reconstruct`], the view
 //!   reconstruction of the paper's Eq. 1: `p_src ~ K T_src_tgt D_tgt(p_tgt) K^-1 p_tgt`, bilinear
 //!   sampling with border padding and `align_corners = true`.
+//! * [`PyramidGrid`]: the pixel grid of a multi-scale pyramid (area-centred or stride-sampled) with
+//!   its image downsampling, level intrinsics and upsampling, so that a level's images, `K` and a
+//!   network's coarse depth agree.
 //! * [`disp_to_depth`]: `depth = 1 / (1/max + (1/min - 1/max) s)`.
 //! * [`mean_normalised_depth`]: the same with the inverse depth divided by its mean over each image
 //!   or over the batch ([`MeanOver`]), `depth = c mean(x) / x` (after Wang et al. 2018), so a loss
@@ -36,6 +39,7 @@ pub mod cpu;
 mod depth;
 mod error;
 mod intrinsics;
+mod pyramid;
 mod reconstruct;
 pub mod se3;
 
@@ -46,7 +50,8 @@ pub use depth::{
     MAX_DEPTH, MIN_DEPTH, MeanOver, depth_to_disp, disp_to_depth, mean_normalised_depth,
 };
 pub use error::{Result, WarpError};
-pub use intrinsics::Intrinsics;
+pub use intrinsics::{Intrinsics, resize_intrinsics, resized_centre};
+pub use pyramid::PyramidGrid;
 pub use reconstruct::{
     GRID_SAMPLE_BILINEAR, GRID_SAMPLE_BORDER, INSIDE_TOLERANCE_PX, Reconstruction, reconstruct,
 };

@@ -9,8 +9,10 @@
 //! * A snippet starting at frame `s` holds frames `s, s + stride, .., s + (L - 1) stride`; starts are
 //!   `0, step, 2 step, ..` while the snippet fits, so a sequence of `N` frames gives
 //!   `floor((N - 1 - (L - 1) stride) / step) + 1` snippets.
-//! * Resizing: bilinear (triangle filter) from the file's `W0 x H0` to `W x H`; intrinsics
-//!   `fx, cx *= W / W0` and `fy, cy *= H / H0` (DESIGN.md's convention, `fogvo_warp::Intrinsics::resized`).
+//! * Resizing: bilinear (triangle filter, centre-aligned) from the file's `W0 x H0` to `W x H`;
+//!   intrinsics `fx *= W / W0`, `cx = (cx + 1/2) W / W0 - 1/2` and the same for `fy, cy` with
+//!   `H / H0` (`fogvo_warp::Intrinsics::resized`; DESIGN.md's plain `cx *= W / W0` is half a pixel
+//!   off for a centre-aligned resize, docs/METHOD.md item 14).
 //! * Augmentation ([`Augment`]): one colour jitter (brightness, contrast, saturation, hue) for every
 //!   frame of a snippet, and a horizontal flip of the whole snippet (`u' = W - 1 - u`) with
 //!   `cx' = W - 1 - cx`. A flip mirrors the world through the camera's y-z plane, `S = diag(-1, 1, 1)`:

@@ -98,8 +98,10 @@ fn real_frames_are_resized_with_scaled_intrinsics_and_gt_poses() {
     // calib.txt P0: fx = fy = 707.0912, cx = 601.8873, cy = 183.1104 at 1226x370.
     let (sx, sy) = (416.0 / 1226.0, 128.0 / 370.0);
     let k = s.intrinsics;
-    assert!((k.fx - 707.0912 * sx).abs() < 1e-9 && (k.cx - 601.8873 * sx).abs() < 1e-9);
-    assert!((k.fy - 707.0912 * sy).abs() < 1e-9 && (k.cy - 183.1104 * sy).abs() < 1e-9);
+    // Centre-aligned resize: c' = s (c + 1/2) - 1/2 (fogvo_warp::Intrinsics::resized).
+    let c = |c: f64, s: f64| s * (c + 0.5) - 0.5;
+    assert!((k.fx - 707.0912 * sx).abs() < 1e-9 && (k.cx - c(601.8873, sx)).abs() < 1e-9);
+    assert!((k.fy - 707.0912 * sy).abs() < 1e-9 && (k.cy - c(183.1104, sy)).abs() < 1e-9);
     // Gray frames are repeated to three channels, values in [0, 1], not constant.
     let f = &s.frames;
     assert_eq!(max_abs_diff(&f.select(1, 0), &f.select(1, 2)), 0.0);
@@ -246,7 +248,7 @@ fn world_dataset_has_depth_and_matches_the_manifest_intrinsics() {
     let expect = cam.fy * 1.65 / (63.0 - cam.cy);
     assert!((z - expect).abs() < 1.0 / 256.0, "{z} vs {expect}");
     assert!((s.intrinsics.fx - cam.fx).abs() < 1e-9 && (s.intrinsics.cy - cam.cy).abs() < 1e-9);
-    // Resizing to half size halves the intrinsics.
+    // Resizing to half size halves the focal lengths; the centre moves by the half-pixel map.
     let half = Dataset::open(
         dir.path(),
         &DatasetConfig {
@@ -256,7 +258,9 @@ fn world_dataset_has_depth_and_matches_the_manifest_intrinsics() {
     )
     .unwrap();
     let kh = half.get(0).unwrap().intrinsics;
-    assert!((kh.fx - cam.fx / 2.0).abs() < 1e-9 && (kh.cy - cam.cy / 2.0).abs() < 1e-9);
+    assert!(
+        (kh.fx - cam.fx / 2.0).abs() < 1e-9 && (kh.cy - ((cam.cy + 0.5) / 2.0 - 0.5)).abs() < 1e-9
+    );
 }
 
 #[test]

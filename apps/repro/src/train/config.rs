@@ -118,6 +118,68 @@ pub struct ModelConfig {
     /// the translation the net starts from relative to the depth net's initial depth.
     #[serde(default = "default_pose_scale")]
     pub pose_scale: f64,
+    /// The pixel grid that the coarse scales' images, intrinsics and predictions share
+    /// (docs/METHOD.md item 14): `centre` (monodepth2's nearest up-sampling decoders, area-downsampled
+    /// images, level intrinsics `c_s = (c + 1/2)/f - 1/2`; the default, so run folders written before
+    /// this key load unchanged) or `stride` (decoders that up-sample onto the encoder's stride grid,
+    /// images box-filtered around `u = f m`, `c_s = c/f`).
+    #[serde(default)]
+    pub pyramid_grid: Grid,
+    /// The pose every pair starts from, `[wx, wy, wz, tx, ty, tz]`: the pose net's last layer starts
+    /// at zero weights with the bias that gives it (`fogvo_nets::PoseNetConfig::initial_pose`;
+    /// docs/METHOD.md item 15). Empty (the default, so older run folders load as they ran): PyTorch's
+    /// random initialisation.
+    #[serde(default)]
+    pub initial_pose: Vec<f64>,
+}
+
+impl ModelConfig {
+    /// `initial_pose` as the pose net wants it: `None` when empty, else exactly six values.
+    pub fn initial_pose(&self) -> anyhow::Result<Option<[f64; 6]>> {
+        if self.initial_pose.is_empty() {
+            return Ok(None);
+        }
+        let p: [f64; 6] = self
+            .initial_pose
+            .clone()
+            .try_into()
+            .map_err(|v: Vec<f64>| {
+                anyhow::anyhow!(
+                    "model.initial_pose needs 6 values [wx, wy, wz, tx, ty, tz] or none, got {}",
+                    v.len()
+                )
+            })?;
+        Ok(Some(p))
+    }
+}
+
+/// `[model] pyramid_grid`: mirrors [`fogvo_warp::PyramidGrid`], and picks the decoders' up-sampling.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Grid {
+    /// Area-centred levels, nearest up-sampling (monodepth2's decoder).
+    #[default]
+    Centre,
+    /// Stride-sampled levels, aligned up-sampling ([`fogvo_nets::Upsample::Aligned`]).
+    Stride,
+}
+
+impl Grid {
+    /// The warp crate's grid.
+    pub fn pyramid(self) -> fogvo_warp::PyramidGrid {
+        match self {
+            Grid::Centre => fogvo_warp::PyramidGrid::Centre,
+            Grid::Stride => fogvo_warp::PyramidGrid::Stride,
+        }
+    }
+
+    /// The decoders' up-sampling on this grid.
+    pub fn upsample(self) -> fogvo_nets::Upsample {
+        match self {
+            Grid::Centre => fogvo_nets::Upsample::Nearest,
+            Grid::Stride => fogvo_nets::Upsample::Aligned,
+        }
+    }
 }
 
 fn default_pose_scale() -> f64 {
@@ -345,6 +407,11 @@ impl TrainConfig {
                 m.pose_scale
             );
         }
+        if let Some(p0) = m.initial_pose()? {
+            if p0.iter().any(|v| !v.is_finite()) {
+                bail!("model.initial_pose must hold finite numbers, got {p0:?}");
+            }
+        }
         if !(1..=4).contains(&m.scales) {
             bail!("model.scales must be in 1..=4, got {}", m.scales);
         }
@@ -507,5 +574,26 @@ mod tests {
         bad.model.pose_scale = 0.0;
         let err = format!("{:#}", bad.validate().unwrap_err());
         assert!(err.contains("model.pose_scale"), "{err}");
+        let mut bad = TrainConfig::from_toml_str(&text).unwrap();
+        bad.model.initial_pose = vec![0.0; 5];
+        let err = format!("{:#}", bad.validate().unwrap_err());
+        assert!(
+            err.contains("model.initial_pose") && err.contains("got 5"),
+            "{err}"
+        );
+        // The grid: absent -> centre (older run folders), a bad word names the key and the choices.
+        let without = text.replace("pyramid_grid = ", "# pyramid_grid = ");
+        let cfg = TrainConfig::from_toml_str(&without).unwrap();
+        assert_eq!(cfg.model.pyramid_grid, Grid::Centre);
+        let err = TrainConfig::from_toml_str(
+            &without.replace("# pyramid_grid = \"stride\"", "pyramid_grid = \"corner\""),
+        )
+        .map(|_| ())
+        .unwrap_err();
+        let err = format!("{err:#}");
+        assert!(
+            err.contains("pyramid_grid") && err.contains("stride"),
+            "{err}"
+        );
     }
 }

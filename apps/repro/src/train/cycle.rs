@@ -27,7 +27,9 @@ use fogvo_losses::{
     lsgan_discriminator_loss, lsgan_generator_loss, perceptual_loss, pose_cycle_loss,
     smoothness_scale_weight,
 };
-use fogvo_warp::{MAX_DEPTH, MIN_DEPTH, disp_to_depth, mean_normalised_depth, reconstruct, se3};
+use fogvo_warp::{
+    MAX_DEPTH, MIN_DEPTH, PyramidGrid, disp_to_depth, mean_normalised_depth, reconstruct, se3,
+};
 
 use super::adam::Adam;
 use super::config::{LossConfig, TrainConfig};
@@ -102,26 +104,6 @@ pub struct ModuleCalls {
     pub discriminator: usize,
 }
 
-/// Scales `k` (B, 3, 3) to a pyramid level of size `(h_s, w_s)` of an `(h, w)` image:
-/// fx, cx by `w_s / w`, fy, cy by `h_s / h` (DESIGN.md conventions).
-pub fn scale_intrinsics(k: &Tensor, h: i64, w: i64, h_s: i64, w_s: i64) -> Tensor {
-    let s = Tensor::from_slice(&[w_s as f32 / w as f32, h_s as f32 / h as f32, 1.0])
-        .to_device(k.device())
-        .to_kind(k.kind())
-        .view([1, 3, 1]);
-    k * s
-}
-
-/// Area-downsamples (N, C, H, W) to (H_s, W_s) (identity at the same size).
-fn resize_area(x: &Tensor, h_s: i64, w_s: i64) -> Tensor {
-    let s = x.size();
-    if s[2] == h_s && s[3] == w_s {
-        x.shallow_clone()
-    } else {
-        x.adaptive_avg_pool2d([h_s, w_s])
-    }
-}
-
 /// Repeats each batch item's intrinsics for its `n` pairs: (B, 3, 3) -> (B n, 3, 3).
 fn per_pair(k: &Tensor, n: i64) -> Tensor {
     let b = k.size()[0];
@@ -180,6 +162,7 @@ pub fn generator_pass(
 
     let pl = pixel(cfg);
     let lw = &cfg.loss;
+    let grid = cfg.model.pyramid_grid.pyramid();
     let mut photometric_f = Vec::new();
     let mut mask_reg_f = Vec::new();
     let mut smooth = Vec::new();
@@ -191,25 +174,39 @@ pub fn generator_pass(
     let mut k_scaled: Vec<Tensor> = Vec::new();
     let mut disp_at_loss: Vec<Tensor> = Vec::new(); // every frame's disparity at its loss size
     // A pair's explainability mask at scale s, (B n, 1, H_s, W_s) at its loss size (both halves).
-    let loss_mask = |native: &Tensor, h_s: i64, w_s: i64| {
-        at_loss_size(native, lw.full_resolution_scales, h, w).reshape([b * n, 1, h_s, w_s])
+    let loss_mask = |native: &Tensor, h_s: i64, w_s: i64| -> Result<Tensor> {
+        Ok(
+            at_loss_size(native, grid, lw.full_resolution_scales, h, w)?.reshape([
+                b * n,
+                1,
+                h_s,
+                w_s,
+            ]),
+        )
     };
     for s in 0..scales {
         let disp_native = &depth_out.disparities[s as usize];
-        disp_at_loss.push(at_loss_size(disp_native, lw.full_resolution_scales, h, w));
+        disp_at_loss.push(at_loss_size(
+            disp_native,
+            grid,
+            lw.full_resolution_scales,
+            h,
+            w,
+        )?);
         let disp = &disp_at_loss[s as usize];
         let (h_s, w_s) = (disp.size()[2], disp.size()[3]);
-        let imgs = resize_area(&flat, h_s, w_s).view([b, l, 3, h_s, w_s]);
+        let imgs = grid.downsample(&flat, h_s, w_s)?.view([b, l, 3, h_s, w_s]);
         let pre = imgs.narrow(1, 0, n).reshape([b * n, 3, h_s, w_s]);
         let cur = imgs.narrow(1, 1, n).reshape([b * n, 3, h_s, w_s]);
         let disp5 = disp.view([b, l, 1, h_s, w_s]);
         let d_pre = warp_depth(&disp5.narrow(1, 0, n).reshape([b * n, 1, h_s, w_s]), lw)?;
-        let k_s = per_pair(&scale_intrinsics(&batch.k, h, w, h_s, w_s), n);
+        let k_s = per_pair(&grid.intrinsics(&batch.k, h, w, h_s, w_s)?, n);
         let rec = reconstruct(&cur, &d_pre, &t_f, &k_s)?;
         let valid = lw.valid_mask.then_some(&rec.valid);
         let mask = m
             .explainability_mask
-            .then(|| loss_mask(&pose_f.masks[s as usize], h_s, w_s));
+            .then(|| loss_mask(&pose_f.masks[s as usize], h_s, w_s))
+            .transpose()?;
         let view = SourceView {
             warped: &rec.warped,
             valid,
@@ -220,7 +217,7 @@ pub fn generator_pass(
         mask_reg_f.push(terms.mask_reg);
         // Eq. 6 on every frame's disparity at its own scale, weight 1/2^s.
         let (h_n, w_n) = (disp_native.size()[2], disp_native.size()[3]);
-        let sm = edge_aware_smoothness(disp_native, &resize_area(&flat, h_n, w_n), None)?;
+        let sm = edge_aware_smoothness(disp_native, &grid.downsample(&flat, h_n, w_n)?, None)?;
         smooth.push(sm * smoothness_scale_weight(s as u32));
         if m.robust_losses {
             grad_f.push(gradient_loss(&rec.warped, &pre, valid)?);
@@ -347,7 +344,8 @@ pub fn generator_pass(
             let valid = lw.valid_mask.then_some(&rec.valid);
             let mask = m
                 .explainability_mask
-                .then(|| loss_mask(&pose_b.masks[s], h_s, w_s));
+                .then(|| loss_mask(&pose_b.masks[s], h_s, w_s))
+                .transpose()?;
             let view = SourceView {
                 warped: &rec.warped,
                 valid,
@@ -467,14 +465,17 @@ pub fn generator_pass(
             let t = traditional_transmission(&flat, &a, &params)?;
             Ok((a, t))
         })?;
-        // Eq. 3 and Eq. 4 at every scale (hazy image and t_tra area-downsampled), averaged.
+        // Eq. 3 and Eq. 4 at every scale (hazy image and t_tra downsampled on the grid), averaged.
         let mut rec = Vec::new();
         let mut aux = Vec::new();
         for s in 0..scales as usize {
             let (h_s, w_s) = (trans[s].size()[2], trans[s].size()[3]);
-            let hazy = resize_area(&flat, h_s, w_s);
+            let hazy = grid.downsample(&flat, h_s, w_s)?;
             rec.push(reconstruction_loss(&j[s], &trans[s], &airlight, &hazy)?);
-            aux.push(auxiliary_loss(&trans[s], &resize_area(&t_tra, h_s, w_s))?);
+            aux.push(auxiliary_loss(
+                &trans[s],
+                &grid.downsample(&t_tra, h_s, w_s)?,
+            )?);
         }
         terms.push(Term {
             name: "rec",
@@ -600,15 +601,21 @@ fn accumulate(acc: Option<Tensor>, t: Tensor) -> Tensor {
     }
 }
 
-/// A per-scale map (N, C, H_s, W_s) at the size its loss is computed at: bilinearly upsampled to the
-/// input's `h x w` when `full_resolution` (monodepth2), else as it is (SfMLearner's pyramid).
-fn at_loss_size(x: &Tensor, full_resolution: bool, h: i64, w: i64) -> Tensor {
-    let size = x.size();
-    if !full_resolution || (size[2], size[3]) == (h, w) {
-        x.shallow_clone()
+/// A per-scale map (N, C, H_s, W_s) at the size its loss is computed at: upsampled to the input's
+/// `h x w` on the pyramid's grid when `full_resolution` (monodepth2), else as it is (SfMLearner's
+/// pyramid).
+fn at_loss_size(
+    x: &Tensor,
+    grid: PyramidGrid,
+    full_resolution: bool,
+    h: i64,
+    w: i64,
+) -> Result<Tensor> {
+    Ok(if full_resolution {
+        grid.upsample(x, h, w)?
     } else {
-        x.upsample_bilinear2d([h, w], false, None, None)
-    }
+        x.shallow_clone()
+    })
 }
 
 /// Share of sigmoid outputs in `d` that are saturated: above 0.999 or below 0.001.

@@ -116,6 +116,7 @@ fn encdec(cfg: &TrainConfig, layers: usize) -> Result<EncoderDecoderConfig> {
             channels,
             out_channels: 1,
             use_skips: true,
+            upsample: m.pyramid_grid.upsample(),
         },
     })
 }
@@ -137,6 +138,7 @@ pub fn pose_config(cfg: &TrainConfig) -> Result<PoseNetConfig> {
         predict_masks: cfg.method.explainability_mask,
         mask_decoder: dec,
         pose_scale: m.pose_scale,
+        initial_pose: m.initial_pose()?,
     })
 }
 

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use tch::{Device, Tensor};
 
-use super::config::{NormaliseOver, TrainConfig};
+use super::config::{Grid, NormaliseOver, TrainConfig};
 use super::cycle::Batch;
 use super::data::SnippetDataset;
 use super::{TrainArgs, Trainer};
@@ -376,10 +376,12 @@ fn warp_options_change_the_photometric_loss_and_stay_finite() {
     let _g = rng_lock();
     let dir = tempfile::tempdir().unwrap();
     let root = world(dir.path());
-    let options: [(&str, SetOption); 4] = [
+    let options: [(&str, SetOption); 5] = [
         ("configs' defaults", |c| {
             assert!(
-                c.loss.normalised_mean_depth > 0.0 && c.loss.normalise_over == NormaliseOver::Image
+                c.loss.normalised_mean_depth > 0.0
+                    && c.loss.normalise_over == NormaliseOver::Image
+                    && c.model.pyramid_grid == Grid::Stride
             )
         }),
         // Only the coarse scales' losses differ (scale 0 is full size either way).
@@ -392,6 +394,10 @@ fn warp_options_change_the_photometric_loss_and_stay_finite() {
         }),
         ("normalise_over = batch", |c| {
             c.loss.normalise_over = NormaliseOver::Batch
+        }),
+        // Other decoders (the same weights) and other coarse images and intrinsics.
+        ("pyramid_grid = centre", |c| {
+            c.model.pyramid_grid = Grid::Centre
         }),
     ];
     let mut photometric = Vec::new();

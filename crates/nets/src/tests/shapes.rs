@@ -321,6 +321,108 @@ fn bad_configs_are_typed_errors() {
     ));
 }
 
+/// Aligned x2 up-sampling puts coarse pixel (i, j) on fine pixel (2i, 2j), averages between
+/// neighbours, repeats the last row and column; a decoder built with it gives the same pyramid.
+#[test]
+fn aligned_upsampling_keeps_coarse_pixels_on_even_fine_pixels() {
+    let x = Tensor::randn([1, 2, 3, 5], (tch::Kind::Double, Device::Cpu));
+    let y = crate::upsample_aligned_x2(&x).unwrap();
+    assert_eq!(y.size(), vec![1, 2, 6, 10]);
+    let (xv, yv) = (
+        |c: i64, i: i64, j: i64| x.double_value(&[0, c, i, j]),
+        |c: i64, i: i64, j: i64| y.double_value(&[0, c, i, j]),
+    );
+    for c in 0..2 {
+        for i in 0..3 {
+            for j in 0..5 {
+                assert!((yv(c, 2 * i, 2 * j) - xv(c, i, j)).abs() < 1e-12);
+                let (i1, j1) = ((i + 1).min(2), (j + 1).min(4));
+                let mid = (xv(c, i, j) + xv(c, i, j1)) / 2.0;
+                assert!((yv(c, 2 * i, 2 * j + 1) - mid).abs() < 1e-12);
+                let four = (xv(c, i, j) + xv(c, i1, j) + xv(c, i, j1) + xv(c, i1, j1)) / 4.0;
+                assert!((yv(c, 2 * i + 1, 2 * j + 1) - four).abs() < 1e-12);
+            }
+        }
+    }
+    assert!(matches!(
+        crate::upsample_aligned_x2(&x.view([2, 3, 5])),
+        Err(NetsError::Shape { arg: "x", .. })
+    ));
+    let _g = tch::no_grad_guard();
+    let vs = VarStore::new(Device::Cpu);
+    let cfg = EncoderDecoderConfig {
+        decoder: DecoderConfig {
+            upsample: crate::Upsample::Aligned,
+            ..DecoderConfig::tiny()
+        },
+        ..EncoderDecoderConfig::tiny()
+    };
+    let depth = DepthNet::new(&vs.root(), &cfg).unwrap();
+    assert_pyramid(
+        &depth.forward_t(&images(2, 3, 64, 192), false).unwrap(),
+        2,
+        1,
+        64,
+        192,
+    );
+    // Configs without the key keep monodepth2's nearest up-sampling.
+    let dec: DecoderConfig = toml::from_str("out_channels = 1").unwrap();
+    assert_eq!(dec.upsample, crate::Upsample::Nearest);
+    let dec: DecoderConfig = toml::from_str("upsample = \"aligned\"").unwrap();
+    assert_eq!(dec.upsample, crate::Upsample::Aligned);
+}
+
+/// With `initial_pose` a fresh pose net predicts exactly that motion for any input, yet its
+/// regressor gets a gradient (it can learn) and the layers before it are random as usual.
+#[test]
+fn initial_pose_is_every_inputs_first_prediction_and_the_regressor_learns() {
+    let vs = VarStore::new(Device::Cpu);
+    let p0 = [0.0, 0.0, 0.0, 0.0, 0.0, -0.001];
+    let cfg = PoseNetConfig {
+        initial_pose: Some(p0),
+        ..PoseNetConfig::tiny()
+    };
+    let net = PoseNet::new(&vs.root(), &cfg).unwrap();
+    let snippet = Tensor::rand([2, 3, 3, 64, 64], (Kind::Float, Device::Cpu));
+    let out = net.forward_t(&snippet, false).unwrap();
+    let want = Tensor::from_slice(&p0.map(|v| v as f32)).view([1, 1, 6]);
+    let err = (&out.poses - want).abs().max().double_value(&[]);
+    assert!(err < 1e-9, "{err}");
+    assert!(out.initial_poses.abs().max().double_value(&[]) > 0.0);
+    let vars = vs.variables();
+    assert_eq!(vars["regressor.weight"].abs().max().double_value(&[]), 0.0);
+    for (name, t) in &vars {
+        if name.ends_with(".weight") && !name.starts_with("regressor.") {
+            assert!(t.abs().max().double_value(&[]) > 0.0, "{name}");
+        }
+    }
+    let target = Tensor::ones([2, 2, 6], (Kind::Float, Device::Cpu));
+    (out.poses - target).square().sum(Kind::Float).backward();
+    assert!(
+        vars["regressor.weight"]
+            .grad()
+            .abs()
+            .max()
+            .double_value(&[])
+            > 0.0
+    );
+    // Off by default, read from TOML, and checked.
+    assert!(PoseNetConfig::default().initial_pose.is_none());
+    let read: PoseNetConfig = toml::from_str("initial_pose = [0, 0, 0, 0, 0, -0.001]").unwrap();
+    assert_eq!(read.initial_pose, Some(p0));
+    let bad = PoseNetConfig {
+        initial_pose: Some([f64::NAN; 6]),
+        ..PoseNetConfig::tiny()
+    };
+    assert!(matches!(
+        PoseNet::new(&VarStore::new(Device::Cpu).root(), &bad),
+        Err(NetsError::Config {
+            field: "initial_pose",
+            ..
+        })
+    ));
+}
+
 #[test]
 fn configs_read_from_toml_with_defaults() {
     let enc: EncoderConfig = toml::from_str("layers = 34").unwrap();

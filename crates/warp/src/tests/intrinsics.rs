@@ -1,10 +1,10 @@
 use approx::assert_relative_eq;
 use nalgebra::{Matrix3, Point3};
 use proptest::prelude::*;
-use tch::Device;
+use tch::{Device, Kind, Tensor};
 
 use super::{mat3, values};
-use crate::{Intrinsics, WarpError, cpu};
+use crate::{Intrinsics, WarpError, cpu, resize_intrinsics};
 
 /// `P2` of KITTI odometry sequence 00 (`calib.txt`).
 const KITTI_00_P2: [f64; 12] = [
@@ -41,16 +41,50 @@ fn resized_to_the_sfmlearner_resolution() {
     let r = k.resized(1241, 376, 416, 128).unwrap();
     let (sx, sy) = (416.0 / 1241.0, 128.0 / 376.0);
     assert_relative_eq!(r.fx, 718.856 * sx, max_relative = 1e-15);
-    assert_relative_eq!(r.cx, 607.1928 * sx, max_relative = 1e-15);
+    assert_relative_eq!(r.cx, (607.1928 + 0.5) * sx - 0.5, max_relative = 1e-15);
     assert_relative_eq!(r.fy, 718.856 * sy, max_relative = 1e-15);
-    assert_relative_eq!(r.cy, 185.2157 * sy, max_relative = 1e-15);
-    // Halving a pyramid level halves everything.
+    assert_relative_eq!(r.cy, (185.2157 + 0.5) * sy - 0.5, max_relative = 1e-15);
+    // A pyramid level halves the focal lengths and moves the centre by the half-pixel map.
     let half = r.resized(416, 128, 208, 64).unwrap();
     assert_relative_eq!(half.fx, r.fx / 2.0, max_relative = 1e-15);
-    assert_relative_eq!(half.cy, r.cy / 2.0, max_relative = 1e-15);
+    assert_relative_eq!(half.cy, (r.cy + 0.5) / 2.0 - 0.5, max_relative = 1e-15);
+    // The same size is the identity; 8x down puts the centre 0.4375 px left of cx / 8.
+    assert_eq!(r.resized(416, 128, 416, 128).unwrap(), r);
+    let eighth = r.resized(416, 128, 52, 16).unwrap();
+    assert_relative_eq!(r.cx / 8.0 - eighth.cx, 0.4375, max_relative = 1e-12);
     assert!(matches!(
         k.resized(0, 376, 416, 128),
         Err(WarpError::InvalidValue { arg: "from_w", .. })
+    ));
+}
+
+#[test]
+fn batched_resize_matches_the_scalar_one_and_checks_its_shape() {
+    let ks = [
+        Intrinsics::new(718.856, 718.856, 607.1928, 185.2157),
+        Intrinsics::new(707.0912, 707.0912, 601.8873, 183.1104),
+    ];
+    let t = Tensor::cat(
+        &[
+            ks[0].to_tensor(1, Device::Cpu),
+            ks[1].to_tensor(1, Device::Cpu),
+        ],
+        0,
+    )
+    .to_kind(Kind::Double);
+    let r = resize_intrinsics(&t, 1241, 376, 52, 16).unwrap();
+    for (b, k) in ks.iter().enumerate() {
+        let want = k.resized(1241, 376, 52, 16).unwrap().matrix();
+        let got = mat3(&r, b as i64);
+        assert!((got - want).abs().max() < 1e-4, "item {b}: {got} vs {want}");
+    }
+    assert!(matches!(
+        resize_intrinsics(&t.narrow(1, 0, 2), 1241, 376, 52, 16),
+        Err(WarpError::Shape { arg: "k", .. })
+    ));
+    assert!(matches!(
+        resize_intrinsics(&t, 1241, 376, 0, 16),
+        Err(WarpError::InvalidValue { arg: "to_w", .. })
     ));
 }
 
@@ -92,5 +126,23 @@ proptest! {
         prop_assert!((q.x - ((w - 1.0) - p.x)).abs() < 1e-9);
         prop_assert!((q.y - p.y).abs() < 1e-12);
         prop_assert_eq!(m.mirrored(width), k);
+    }
+
+    #[test]
+    fn resizing_keeps_the_image_centre_and_the_projection_map(
+        w in 2usize..2000, h in 2usize..1000, w2 in 2usize..2000, h2 in 2usize..1000,
+        x in -5.0f64..5.0, y in -2.0f64..2.0, z in 1.0f64..50.0,
+    ) {
+        let (wf, hf, w2f, h2f) = (w as f64, h as f64, w2 as f64, h2 as f64);
+        let k = Intrinsics::new(0.58 * wf, 1.9 * hf, (wf - 1.0) / 2.0, (hf - 1.0) / 2.0);
+        let r = k.resized(w, h, w2, h2).unwrap();
+        prop_assert!((r.cx - (w2f - 1.0) / 2.0).abs() < 1e-9 && (r.cy - (h2f - 1.0) / 2.0).abs() < 1e-9);
+        // Any point projects to the centre-aligned image of its old projection.
+        let k = Intrinsics::new(718.856, 718.856, 607.1928, 185.2157);
+        let r = k.resized(w, h, w2, h2).unwrap();
+        let (p, _) = cpu::project_point(&Point3::new(x, y, z), &k);
+        let (q, _) = cpu::project_point(&Point3::new(x, y, z), &r);
+        prop_assert!((q.x - ((p.x + 0.5) * w2f / wf - 0.5)).abs() < 1e-9);
+        prop_assert!((q.y - ((p.y + 0.5) * h2f / hf - 0.5)).abs() < 1e-9);
     }
 }

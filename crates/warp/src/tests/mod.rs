@@ -10,6 +10,7 @@ mod depth;
 mod errors;
 mod grad;
 mod intrinsics;
+mod pyramid;
 mod reconstruct;
 mod se3;
 
