@@ -506,7 +506,15 @@ mod tests {
         let (demo, cpu) = (get("demo"), get("synthetic-cpu"));
         assert_eq!((cpu.data.height, cpu.data.width), (128, 416));
         assert_eq!(cpu.data.root, "data/synth");
-        assert_eq!(cpu.model, demo.model);
+        // The same networks, except the coarse scales' grid (docs/METHOD.md item 14: the demo's stride
+        // grid gave worse depth at 128x416).
+        assert_eq!(
+            (demo.model.pyramid_grid, cpu.model.pyramid_grid),
+            (Grid::Stride, Grid::Centre)
+        );
+        let mut cpu_model = cpu.model.clone();
+        cpu_model.pyramid_grid = demo.model.pyramid_grid;
+        assert_eq!(cpu_model, demo.model);
         assert_eq!(cpu.loss, demo.loss);
         assert!(cpu.optim.backward_start_step > 0);
         let mut cpu_optim = cpu.optim.clone();
