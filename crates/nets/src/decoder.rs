@@ -36,16 +36,8 @@ pub enum Upsample {
 /// (2H - 1, 2W - 1), which puts input pixel `j` on output pixel `2 j`, then the last row and column
 /// replicated to reach (2H, 2W).
 pub fn upsample_aligned_x2(x: &Tensor) -> Result<Tensor> {
-    let (h, w) = match x.size()[..] {
-        [_, _, h, w] => (h, w),
-        _ => {
-            return Err(NetsError::Shape {
-                arg: "x",
-                expected: "(B, C, H, W)".into(),
-                got: x.size(),
-            });
-        }
-    };
+    let size = check_dims(x, "x", 4, "(B, C, H, W)")?;
+    let (h, w) = (size[2], size[3]);
     Ok(
         x.f_upsample_bilinear2d([2 * h - 1, 2 * w - 1], true, None, None)?
             .f_replication_pad2d([0, 1, 0, 1])?,

@@ -3,7 +3,7 @@
 use nalgebra::Matrix3;
 use tch::{Device, Kind, Tensor};
 
-use crate::error::{Result, WarpError};
+use crate::error::{Dim, Result, WarpError, check};
 
 /// Pinhole intrinsics in pixels, under the integer pixel-centre convention (pixel `u` covers
 /// `[u - 0.5, u + 0.5]`, `u = 0..W-1`).
@@ -186,39 +186,20 @@ pub fn resize_intrinsics(
     to_w: usize,
     to_h: usize,
 ) -> Result<Tensor> {
-    check_k(k)?;
     let sx = check_dim("to_w", to_w)? / check_dim("from_w", from_w)?;
     let sy = check_dim("to_h", to_h)? / check_dim("from_h", from_h)?;
-    // k' = k * scale + shift: rows 0 and 1 scale by sx and sy, the centre moves by s/2 - 1/2.
-    let scale = Tensor::from_slice(&[sx, sy, 1.0]).view([1, 3, 1]);
-    let shift = Tensor::from_slice(&[
-        0.0,
-        0.0,
-        0.5 * sx - 0.5,
-        0.0,
-        0.0,
-        0.5 * sy - 0.5,
-        0.0,
-        0.0,
-        0.0,
-    ])
-    .view([1, 3, 3]);
-    let (scale, shift) = (
-        scale.to_device(k.device()).to_kind(k.kind()),
-        shift.to_device(k.device()).to_kind(k.kind()),
-    );
-    Ok(k * scale + shift)
+    // The centre map c' = s c + resized_centre(0, s) is affine in c.
+    affine_intrinsics(k, sx, sy, resized_centre(0.0, sx), resized_centre(0.0, sy))
 }
 
-/// Checks that `k` is a batch of 3x3 matrices (B, 3, 3); the error names the argument `k`.
-pub(crate) fn check_k(k: &Tensor) -> Result<()> {
-    let size = k.size();
-    if size.len() != 3 || size[1] != 3 || size[2] != 3 {
-        return Err(WarpError::Shape {
-            arg: "k",
-            expected: "(B, 3, 3)".into(),
-            got: size,
-        });
-    }
-    Ok(())
+/// `k` (B, 3, 3) with `fx, cx` scaled by `sx` and `fy, cy` by `sy`, then `cx += dx`, `cy += dy`: every
+/// resize of a pixel grid maps intrinsics this way. On `k`'s device and kind; errors when `k` is not
+/// a floating-point (B, 3, 3) tensor.
+pub(crate) fn affine_intrinsics(k: &Tensor, sx: f64, sy: f64, dx: f64, dy: f64) -> Result<Tensor> {
+    check("k", k, &[Dim::Any("B"), Dim::Is("", 3), Dim::Is("", 3)])?;
+    let opts = |t: Tensor| t.to_device(k.device()).to_kind(k.kind());
+    let scale = opts(Tensor::from_slice(&[sx, sy, 1.0]).view([1, 3, 1]));
+    let shift =
+        opts(Tensor::from_slice(&[0.0, 0.0, dx, 0.0, 0.0, dy, 0.0, 0.0, 0.0]).view([1, 3, 3]));
+    Ok(k * scale + shift)
 }

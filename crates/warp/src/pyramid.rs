@@ -5,7 +5,7 @@
 //!
 //! * [`PyramidGrid::Centre`]: level pixel `m` is the average of the full-resolution pixels it covers,
 //!   centred at `u = f (m + 1/2) - 1/2` (area downsampling, `f = W / W_s`), so
-//!   `c_s = (c + 1/2) / f - 1/2` ([`resize_intrinsics`]). This is the grid of SfMLearner's and
+//!   `c_s = (c + 1/2) / f - 1/2` ([`crate::resize_intrinsics`]). This is the grid of SfMLearner's and
 //!   monodepth2's image pyramids (which, however, scale `c` by `1 / f` alone).
 //! * [`PyramidGrid::Stride`]: level pixel `m` sits on full-resolution pixel `u = f m`, the grid
 //!   that stride-2 convolutions with `padding = kernel / 2` sample (a ResNet's `conv1`, max-pool and
@@ -18,8 +18,9 @@
 
 use tch::Tensor;
 
+use crate::error::{Dim, check};
 use crate::error::{Result, WarpError};
-use crate::intrinsics::{check_k, resize_intrinsics};
+use crate::intrinsics::{affine_intrinsics, resized_centre};
 
 /// The pixel grid of an image pyramid's levels (see the module documentation).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -46,16 +47,11 @@ fn factor(arg: &'static str, h: i64, w: i64, h_s: i64, w_s: i64) -> Result<i64> 
     Ok(h / h_s)
 }
 
-/// The spatial size (H, W) of an (N, C, H, W) tensor, or an error naming `arg`.
+/// The spatial size (H, W) of a floating-point (N, C, H, W) tensor, or an error naming `arg`.
 fn spatial(arg: &'static str, x: &Tensor) -> Result<(i64, i64)> {
-    match x.size()[..] {
-        [_, _, h, w] => Ok((h, w)),
-        _ => Err(WarpError::Shape {
-            arg,
-            expected: "(N, C, H, W)".into(),
-            got: x.size(),
-        }),
-    }
+    let dims = [Dim::Any("N"), Dim::Any("C"), Dim::Any("H"), Dim::Any("W")];
+    let size = check(arg, x, &dims)?;
+    Ok((size[2], size[3]))
 }
 
 impl PyramidGrid {
@@ -91,27 +87,19 @@ impl PyramidGrid {
 
     /// The intrinsics `k` (B, 3, 3) of `(h, w)` images, for the level `(h_s, w_s)` on this grid.
     ///
-    /// * `Centre`: `fx / f`, `(cx + 1/2) / f - 1/2` and alike in y ([`resize_intrinsics`]).
+    /// * `Centre`: `fx / f`, `(cx + 1/2) / f - 1/2` and alike in y ([`crate::resize_intrinsics`]).
     /// * `Stride`: `fx / f`, `cx / f`, `fy / f`, `cy / f` (level pixel `m` is pixel `f m`).
     ///
     /// Errors as [`PyramidGrid::downsample`], or when `k` is not (B, 3, 3).
     pub fn intrinsics(self, k: &Tensor, h: i64, w: i64, h_s: i64, w_s: i64) -> Result<Tensor> {
         let f = factor("(h_s, w_s)", h, w, h_s, w_s)?;
-        let dim = |x: i64| usize::try_from(x).unwrap_or(0);
-        match self {
-            PyramidGrid::Centre => resize_intrinsics(k, dim(w), dim(h), dim(w_s), dim(h_s)),
-            PyramidGrid::Stride => {
-                // The plain scaling is the map u_s = u / f of this grid: resize to (f W_s, f H_s)
-                // would be the identity, so scale rows 0 and 1 directly.
-                check_k(k)?;
-                let inv = 1.0 / f as f64;
-                let scale = Tensor::from_slice(&[inv, inv, 1.0])
-                    .view([1, 3, 1])
-                    .to_device(k.device())
-                    .to_kind(k.kind());
-                Ok(k * scale)
-            }
-        }
+        // Level pixel m is at u = f (m + 1/2) - 1/2 (centre) or u = f m (stride); both are affine.
+        let inv = 1.0 / f as f64;
+        let shift = match self {
+            PyramidGrid::Centre => resized_centre(0.0, inv),
+            PyramidGrid::Stride => 0.0,
+        };
+        affine_intrinsics(k, inv, inv, shift, shift)
     }
 
     /// Upsamples a level map `x` (N, C, h_s, w_s) to the full `(h, w)` grid: bilinear between the

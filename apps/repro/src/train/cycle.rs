@@ -172,6 +172,7 @@ pub fn generator_pass(
     let mut pre_imgs: Vec<Tensor> = Vec::new();
     let mut cur_imgs: Vec<Tensor> = Vec::new();
     let mut k_scaled: Vec<Tensor> = Vec::new();
+    let mut native_frames: Vec<Tensor> = Vec::new(); // all frames (B L, 3, ..) at each head's size
     let mut disp_at_loss: Vec<Tensor> = Vec::new(); // every frame's disparity at its loss size
     // A pair's explainability mask at scale s, (B n, 1, H_s, W_s) at its loss size (both halves).
     let loss_mask = |native: &Tensor, h_s: i64, w_s: i64| -> Result<Tensor> {
@@ -195,7 +196,16 @@ pub fn generator_pass(
         )?);
         let disp = &disp_at_loss[s as usize];
         let (h_s, w_s) = (disp.size()[2], disp.size()[3]);
-        let imgs = grid.downsample(&flat, h_s, w_s)?.view([b, l, 3, h_s, w_s]);
+        // The frames at the head's own size (smoothness, L_rec) and at the loss size (the warps):
+        // one downsampling when the two are the same (always, unless full_resolution_scales).
+        let (h_n, w_n) = (disp_native.size()[2], disp_native.size()[3]);
+        let native_imgs = grid.downsample(&flat, h_n, w_n)?;
+        let level = if (h_s, w_s) == (h_n, w_n) {
+            native_imgs.shallow_clone()
+        } else {
+            grid.downsample(&flat, h_s, w_s)?
+        };
+        let imgs = level.view([b, l, 3, h_s, w_s]);
         let pre = imgs.narrow(1, 0, n).reshape([b * n, 3, h_s, w_s]);
         let cur = imgs.narrow(1, 1, n).reshape([b * n, 3, h_s, w_s]);
         let disp5 = disp.view([b, l, 1, h_s, w_s]);
@@ -216,8 +226,7 @@ pub fn generator_pass(
         photometric_f.push(terms.photometric);
         mask_reg_f.push(terms.mask_reg);
         // Eq. 6 on every frame's disparity at its own scale, weight 1/2^s.
-        let (h_n, w_n) = (disp_native.size()[2], disp_native.size()[3]);
-        let sm = edge_aware_smoothness(disp_native, &grid.downsample(&flat, h_n, w_n)?, None)?;
+        let sm = edge_aware_smoothness(disp_native, &native_imgs, None)?;
         smooth.push(sm * smoothness_scale_weight(s as u32));
         if m.robust_losses {
             grad_f.push(gradient_loss(&rec.warped, &pre, valid)?);
@@ -227,6 +236,7 @@ pub fn generator_pass(
         pre_imgs.push(pre);
         cur_imgs.push(cur);
         k_scaled.push(k_s);
+        native_frames.push(native_imgs);
     }
     let mean = |v: &[Tensor]| Tensor::stack(v, 0).mean(Kind::Float);
     let mut terms = Vec::new();
@@ -469,9 +479,10 @@ pub fn generator_pass(
         let mut rec = Vec::new();
         let mut aux = Vec::new();
         for s in 0..scales as usize {
+            // The transmission heads share the depth heads' sizes (one encoder, the same decoder).
             let (h_s, w_s) = (trans[s].size()[2], trans[s].size()[3]);
-            let hazy = grid.downsample(&flat, h_s, w_s)?;
-            rec.push(reconstruction_loss(&j[s], &trans[s], &airlight, &hazy)?);
+            let hazy = &native_frames[s];
+            rec.push(reconstruction_loss(&j[s], &trans[s], &airlight, hazy)?);
             aux.push(auxiliary_loss(
                 &trans[s],
                 &grid.downsample(&t_tra, h_s, w_s)?,
