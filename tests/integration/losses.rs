@@ -99,6 +99,7 @@ fn loss_with_pose(s: &Scene, pose: [f64; 6]) -> f64 {
         warped: &rec.warped,
         valid: Some(&rec.valid),
         explainability: None,
+        identity: None,
     };
     PixelLoss::default()
         .forward(&s.target, &[view])
@@ -147,6 +148,7 @@ fn pose_gradient_of_the_pixel_loss_points_back_to_the_truth() {
             warped: &rec.warped,
             valid: Some(&rec.valid),
             explainability: None,
+            identity: None,
         };
         let l = PixelLoss::default().forward(&s.target, &[view]).unwrap();
         let g = Tensor::run_backward(&[&l], &[&p], false, false).remove(0);
@@ -172,11 +174,13 @@ fn per_pixel_minimum_over_two_true_views_is_near_zero_and_gradient_loss_too() {
             warped: &r1.warped,
             valid: Some(&r1.valid),
             explainability: None,
+            identity: None,
         },
         SourceView {
             warped: &r2.warped,
             valid: Some(&r2.valid),
             explainability: None,
+            identity: None,
         },
     ];
     let min = PixelLoss {

@@ -72,6 +72,7 @@ fn views(i: &Inputs) -> [SourceView<'_>; 2] {
         warped: &i.warped[k],
         valid: Some(&i.valid[k]),
         explainability: Some(&i.expl[k]),
+        identity: None,
     })
 }
 

@@ -10,7 +10,7 @@
 //! |---|---|---|
 //! | SSIM (monodepth2) | [`ssim_map`], [`ssim_dissimilarity`], [`ssim_loss`]; gradient-free fused CPU [`ssim_dissimilarity_fused_cpu`] | [`SsimLoss`] |
 //! | Eq. 5 pixel loss | [`photometric_error_map`], [`photometric_loss`], [`explainability_regularization`], [`pixel_loss`] | [`PixelLoss`] |
-//! | Eq. 6 smoothness | [`edge_aware_smoothness`] | [`SmoothnessLoss`] |
+//! | Eq. 6 smoothness | [`edge_aware_smoothness`]; SfMLearner's [`second_order_smoothness`] | [`SmoothnessLoss`] |
 //! | Eq. 7-9 LSGAN | [`lsgan_discriminator_loss`], [`lsgan_generator_loss`] | [`LsganLoss`] |
 //! | Eq. 10 pose cycle | [`pose_cycle_loss`] | [`PoseCycleLoss`] |
 //! | Eq. 11 gradient | [`image_gradients`], [`gradient_loss`] | [`GradientLoss`] |
@@ -26,9 +26,9 @@
 //! let warped = Tensor::rand([2, 3, 32, 64], opts).set_requires_grad(true); // fogvo_warp::reconstruct(..).warped
 //! let valid = Tensor::ones([2, 1, 32, 64], opts); // fogvo_warp::reconstruct(..).valid
 //! let disp = (Tensor::rand([2, 1, 32, 64], opts) + 0.1).set_requires_grad(true);
-//! let view = SourceView { warped: &warped, valid: Some(&valid), explainability: None };
+//! let view = SourceView { warped: &warped, valid: Some(&valid), explainability: None, identity: None };
 //! let terms = LossTerms {
-//!     pixel: Some(PixelLoss::default().forward(&target, &[view])?),
+//!     photometric: Some(PixelLoss::default().forward(&target, &[view])?),
 //!     smoothness: Some(edge_aware_smoothness(&disp, &target, None)?),
 //!     ..LossTerms::default()
 //! };
@@ -63,19 +63,21 @@ pub use gradient::{GradientLoss, ImageGradients, gradient_loss, image_gradients}
 pub use mask::{MASK_EPS, masked_mean};
 pub use perceptual::{FeatureExtractor, PerceptualLoss, perceptual_loss};
 pub use photometric::{
-    MASK_LOG_EPS, MASK_REG_WEIGHT, PHOTOMETRIC_ALPHA, PixelLoss, PixelLossTerms, SourceReduction,
-    SourceView, UNSEEN_ERROR, explainability_regularization, photometric_error_map,
-    photometric_loss, pixel_loss,
+    AUTO_MASK_TIE, MASK_LOG_EPS, MASK_REG_WEIGHT, PHOTOMETRIC_ALPHA, PixelLoss, PixelLossTerms,
+    SourceReduction, SourceView, UNSEEN_ERROR, explainability_regularization,
+    photometric_error_map, photometric_loss, pixel_loss,
 };
 pub use smoothness::{
-    DISPARITY_MEAN_EPS, SmoothnessLoss, edge_aware_smoothness, smoothness_scale_weight,
+    DISPARITY_MEAN_EPS, SmoothnessLoss, edge_aware_smoothness, second_order_smoothness,
+    smoothness_scale_weight,
 };
 pub use ssim::{SSIM_C1, SSIM_C2, SSIM_WINDOW, SsimLoss, ssim_dissimilarity, ssim_loss, ssim_map};
 pub use ssim_fused::ssim_dissimilarity_fused_cpu;
 pub use total::{
-    DEFAULT_AUXILIARY_WEIGHT, DEFAULT_CYCLE_WEIGHT, DEFAULT_GAN_WEIGHT, DEFAULT_GRADIENT_WEIGHT,
-    DEFAULT_PERCEPTUAL_WEIGHT, DEFAULT_PIXEL_WEIGHT, DEFAULT_RECONSTRUCTION_WEIGHT,
-    DEFAULT_SMOOTHNESS_WEIGHT, LossTerm, LossTerms, LossWeights, TermValue, TotalLoss, total_loss,
+    DEFAULT_AUX_WEIGHT, DEFAULT_CYCLE_WEIGHT, DEFAULT_GAN_WEIGHT, DEFAULT_GRADIENT_WEIGHT,
+    DEFAULT_MASK_REG_WEIGHT, DEFAULT_PERCEPTUAL_WEIGHT, DEFAULT_PHOTOMETRIC_WEIGHT,
+    DEFAULT_REC_WEIGHT, DEFAULT_SMOOTHNESS_WEIGHT, LossTerm, LossTerms, LossWeights, TermValue,
+    TotalLoss, total_loss,
 };
 
 #[cfg(test)]

@@ -16,6 +16,10 @@ pub const MASK_REG_WEIGHT: f64 = 0.2;
 pub const UNSEEN_ERROR: f64 = 1.0e4;
 /// Lower clamp of the explainability mask inside `log` of `L_reg`, keeping `-log(M)` finite at M = 0.
 pub const MASK_LOG_EPS: f64 = 1.0e-12;
+/// Offset added to the identity (unwarped) errors of auto-masking, so that a pixel whose
+/// reconstruction is exactly as good as the unwarped source keeps its reconstruction error
+/// (monodepth2 breaks such ties with random noise of size 1e-5; a constant keeps the loss deterministic).
+pub const AUTO_MASK_TIE: f64 = 1.0e-5;
 
 /// Per-pixel photometric error of Eq. 5, averaged over channels:
 ///
@@ -101,6 +105,11 @@ pub struct SourceView<'a> {
     /// SfMLearner's explainability mask `M` for this view, (B, 1, H, W) in (0, 1), same dtype as the
     /// images; `None` = 1 everywhere (and no `L_reg` term for this view).
     pub explainability: Option<&'a Tensor>,
+    /// The unwarped source image, (B, C, H, W) like `warped`: with [`PixelLoss::auto_mask`] its
+    /// identity error `pe(I_src, I)` competes with the reconstruction's (monodepth2's auto-masking of
+    /// pixels that do not move relative to the camera). Required for every view when `auto_mask` is on,
+    /// ignored otherwise.
+    pub identity: Option<&'a Tensor>,
 }
 
 impl<'a> SourceView<'a> {
@@ -110,6 +119,7 @@ impl<'a> SourceView<'a> {
             warped,
             valid: None,
             explainability: None,
+            identity: None,
         }
     }
 }
@@ -123,6 +133,9 @@ pub struct PixelLossTerms {
     pub photometric: Tensor,
     /// `L_reg(M)` averaged over the views that carry a mask (0 when none does).
     pub mask_reg: Tensor,
+    /// With [`PixelLoss::auto_mask`]: the share of (pixel, view) errors (`Mean`) or of pixels (`Min`)
+    /// where an identity error was the smaller, i.e. that auto-masking removed (detached scalar).
+    pub auto_masked: Option<Tensor>,
 }
 
 /// Eq. 5 pixel loss of a target image against its reconstructions from one or more source views:
@@ -149,6 +162,7 @@ pub fn pixel_loss(
         alpha,
         mask_reg_weight,
         reduction,
+        auto_mask: false,
     }
     .terms(target, views)?
     .total)
@@ -166,6 +180,12 @@ pub struct PixelLoss {
     pub mask_reg_weight: f64,
     /// How several source views are combined.
     pub reduction: SourceReduction,
+    /// monodepth2's auto-masking: each view's identity error `pe(I_src, I) + AUTO_MASK_TIE`
+    /// ([`SourceView::identity`], no gradient) competes with its reconstruction error, so pixels that
+    /// the unwarped source already explains (a car moving with the camera, a static camera, a
+    /// texture-less region) carry no gradient. `Mean`: each view's error becomes
+    /// `min(pe(Î, I), pe(I_src, I) + tie)`; `Min`: the identity errors join the per-pixel minimum.
+    pub auto_mask: bool,
 }
 
 impl Default for PixelLoss {
@@ -174,6 +194,7 @@ impl Default for PixelLoss {
             alpha: PHOTOMETRIC_ALPHA,
             mask_reg_weight: MASK_REG_WEIGHT,
             reduction: SourceReduction::Mean,
+            auto_mask: false,
         }
     }
 }
@@ -211,6 +232,7 @@ impl PixelLoss {
         let mut errors = Vec::with_capacity(views.len());
         let mut valids = Vec::with_capacity(views.len());
         let mut regs = Vec::new();
+        let mut identities = Vec::new();
         for view in views {
             check_pair(F, view.warped, target, self.alpha)?;
             let valid = check::mask(F, "views.valid", view.valid, "target", target)?;
@@ -243,22 +265,44 @@ impl PixelLoss {
                     error * m
                 }
             };
+            if self.auto_mask {
+                let source = view.identity.ok_or(LossError::Empty {
+                    function: F,
+                    arg: "views.identity",
+                    what: "the unwarped source of every view when auto_mask is on",
+                })?;
+                check::same(F, "views.identity", source, "target", target)?;
+                let id = error_map_unchecked(&source.detach(), target, self.alpha) + AUTO_MASK_TIE;
+                identities.push(id.detach());
+            }
             errors.push(error);
             valids.push(valid);
         }
+        let mut auto_masked = None;
         let photometric = match self.reduction {
             SourceReduction::Mean => {
-                let per_view: Vec<Tensor> = errors
-                    .iter()
-                    .zip(&valids)
-                    .map(|(e, v)| masked_mean_unchecked(e, v.as_ref()))
-                    .collect();
+                let mut per_view = Vec::with_capacity(errors.len());
+                let mut removed = Vec::new();
+                for (i, (e, v)) in errors.iter().zip(&valids).enumerate() {
+                    let e = match identities.get(i) {
+                        Some(id) => {
+                            removed
+                                .push(id.lt_tensor(e).to_kind(target.kind()).mean(target.kind()));
+                            e.minimum(id)
+                        }
+                        None => e.shallow_clone(),
+                    };
+                    per_view.push(masked_mean_unchecked(&e, v.as_ref()));
+                }
+                if !removed.is_empty() {
+                    auto_masked = Some(Tensor::stack(&removed, 0).mean(target.kind()).detach());
+                }
                 Tensor::stack(&per_view, 0).mean(target.kind())
             }
             SourceReduction::Min => {
                 let unseen = errors[0].full_like(UNSEEN_ERROR);
                 let mut seen: Option<Tensor> = None;
-                let mut masked = Vec::with_capacity(errors.len());
+                let mut masked = Vec::with_capacity(errors.len() + identities.len());
                 for (e, v) in errors.iter().zip(&valids) {
                     match v {
                         None => {
@@ -274,8 +318,17 @@ impl PixelLoss {
                         }
                     }
                 }
-                let min = Tensor::stack(&masked, 0).amin([0i64], false);
-                masked_mean_unchecked(&min, seen.as_ref())
+                if identities.is_empty() {
+                    let min = Tensor::stack(&masked, 0).amin([0i64], false);
+                    masked_mean_unchecked(&min, seen.as_ref())
+                } else {
+                    // The unwarped sources see every pixel.
+                    let n = masked.len() as i64;
+                    masked.extend(identities.iter().map(|t| t.shallow_clone()));
+                    let (min, arg) = Tensor::stack(&masked, 0).min_dim(0, false);
+                    auto_masked = Some(arg.ge(n).to_kind(target.kind()).mean(target.kind()));
+                    min.mean(target.kind())
+                }
             }
         };
         let mask_reg = if regs.is_empty() {
@@ -288,6 +341,7 @@ impl PixelLoss {
             total,
             photometric,
             mask_reg,
+            auto_masked,
         })
     }
 }

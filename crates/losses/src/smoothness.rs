@@ -101,3 +101,48 @@ impl SmoothnessLoss {
         Ok(masked_mean_unchecked(&sx, mx.as_ref()) + masked_mean_unchecked(&sy, my.as_ref()))
     }
 }
+
+/// SfMLearner's second-order smoothness of a disparity map (Zhou et al. 2017):
+///
+/// `L_s2 = mean|dxx d| + mean|dxy d| + mean|dyx d| + mean|dyy d|`,
+///
+/// with the forward differences `dx`, `dy` of [`edge_aware_smoothness`] applied twice (`dxy = dy(dx d)`,
+/// `dyx = dx(dy d)`). It is zero for any disparity that is affine in the pixel coordinates (a plane
+/// seen by a pinhole camera has an affine inverse depth), and not edge-aware. `disparity` is
+/// (B, 1, H, W), H, W >= 3. Returns a scalar >= 0; the per-scale weight is the caller's.
+///
+/// ```
+/// use tch::{Device, Kind, Tensor};
+/// let u = Tensor::arange(8, (Kind::Float, Device::Cpu)).view([1, 1, 1, 8]).expand([1, 1, 5, 8], false);
+/// let plane = &u * 0.01 + 0.2;
+/// let l = fogvo_losses::second_order_smoothness(&plane).unwrap();
+/// assert!(l.double_value(&[]).abs() < 1e-7);
+/// ```
+pub fn second_order_smoothness(disparity: &Tensor) -> Result<Tensor, LossError> {
+    const F: &str = "second_order_smoothness";
+    let [_, c, _, _] = check::image(F, "disparity", disparity, 3, 3)?;
+    if c != 1 {
+        return Err(LossError::Shape {
+            function: F,
+            arg: "disparity",
+            expected: "(B, 1, H, W)".to_string(),
+            got: disparity.size(),
+        });
+    }
+    let kind = disparity.kind();
+    let dx = |t: &Tensor| {
+        let w = t.size()[3];
+        t.narrow(3, 1, w - 1) - t.narrow(3, 0, w - 1)
+    };
+    let dy = |t: &Tensor| {
+        let h = t.size()[2];
+        t.narrow(2, 1, h - 1) - t.narrow(2, 0, h - 1)
+    };
+    let (gx, gy) = (dx(disparity), dy(disparity));
+    let parts = [dx(&gx), dy(&gx), dx(&gy), dy(&gy)];
+    let mut total = parts[0].abs().mean(kind);
+    for p in &parts[1..] {
+        total += p.abs().mean(kind);
+    }
+    Ok(total)
+}

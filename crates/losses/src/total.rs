@@ -4,59 +4,67 @@ use crate::LossError;
 use serde::{Deserialize, Serialize};
 use tch::Tensor;
 
-/// The terms of Eq. 13 (plus the multi-task depth module's Eq. 3-4), in the order they are summed
-/// and logged.
+/// The terms of Eq. 13 (plus Eq. 5's explainability regulariser and the multi-task depth module's
+/// Eq. 3-4), in the order they are summed and logged. Their names are the keys of a training
+/// config's `[loss]` table.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum LossTerm {
-    /// Eq. 5 pixel loss `L_p`.
-    Pixel,
+    /// Eq. 10 pose cycle-consistency `L_cyc`.
+    Cycle,
+    /// The photometric part of the Eq. 5 pixel loss (explainability-weighted, combined over views).
+    Photometric,
+    /// Eq. 5's explainability regulariser `L_reg(M)`.
+    MaskReg,
     /// Eq. 6 edge-aware smoothness `L_s`.
     Smoothness,
     /// Eq. 9 adversarial (generator) loss `L_gan`.
     Gan,
-    /// Eq. 10 pose cycle-consistency `L_cyc`.
-    Cycle,
     /// Eq. 11 gradient loss `L_gra`.
     Gradient,
     /// Eq. 12 perceptual loss `L_per`.
     Perceptual,
     /// Eq. 3 hazy-image reconstruction loss `L_rec` (multi-task depth).
-    Reconstruction,
+    Rec,
     /// Eq. 4 auxiliary transmission loss `L_aux` (multi-task depth).
-    Auxiliary,
+    Aux,
 }
 
 impl LossTerm {
-    /// Every term, in summation and logging order.
-    pub const ALL: [LossTerm; 8] = [
-        LossTerm::Pixel,
+    /// Every term, in summation and logging order (the order `repro train` has always summed them,
+    /// so a refactor of the trainer keeps its losses bit for bit).
+    pub const ALL: [LossTerm; 9] = [
+        LossTerm::Cycle,
+        LossTerm::Photometric,
+        LossTerm::MaskReg,
         LossTerm::Smoothness,
         LossTerm::Gan,
-        LossTerm::Cycle,
         LossTerm::Gradient,
         LossTerm::Perceptual,
-        LossTerm::Reconstruction,
-        LossTerm::Auxiliary,
+        LossTerm::Rec,
+        LossTerm::Aux,
     ];
 
-    /// The term's log name, the same as its [`LossWeights`] field: `pixel`, `smoothness`, `gan`,
-    /// `cycle`, `gradient`, `perceptual`, `reconstruction`, `auxiliary`.
+    /// The term's log name, the same as its [`LossWeights`] field and its `[loss]` config key:
+    /// `cycle`, `photometric`, `mask_reg`, `smoothness`, `gan`, `gradient`, `perceptual`, `rec`, `aux`.
     pub fn name(self) -> &'static str {
         match self {
-            LossTerm::Pixel => "pixel",
+            LossTerm::Cycle => "cycle",
+            LossTerm::Photometric => "photometric",
+            LossTerm::MaskReg => "mask_reg",
             LossTerm::Smoothness => "smoothness",
             LossTerm::Gan => "gan",
-            LossTerm::Cycle => "cycle",
             LossTerm::Gradient => "gradient",
             LossTerm::Perceptual => "perceptual",
-            LossTerm::Reconstruction => "reconstruction",
-            LossTerm::Auxiliary => "auxiliary",
+            LossTerm::Rec => "rec",
+            LossTerm::Aux => "aux",
         }
     }
 }
 
 /// Default `lambda_p`: the pixel loss is the reference term.
-pub const DEFAULT_PIXEL_WEIGHT: f64 = 1.0;
+pub const DEFAULT_PHOTOMETRIC_WEIGHT: f64 = 1.0;
+/// Default `lambda_reg` of Eq. 5 (SfMLearner's 0.2), relative to `lambda_p`.
+pub const DEFAULT_MASK_REG_WEIGHT: f64 = crate::MASK_REG_WEIGHT;
 /// Default `lambda_s` (monodepth2's 1e-3 on mean-normalised disparity; divided by 2^scale per level).
 pub const DEFAULT_SMOOTHNESS_WEIGHT: f64 = 1e-3;
 /// Default `lambda_gan`: small, so the LSGAN term regularises rather than dominates the pixel loss.
@@ -67,30 +75,35 @@ pub const DEFAULT_CYCLE_WEIGHT: f64 = 0.1;
 pub const DEFAULT_GRADIENT_WEIGHT: f64 = 0.5;
 /// Default `lambda_per`: relu5_1 feature MSE is O(1), larger than the pixel loss.
 pub const DEFAULT_PERCEPTUAL_WEIGHT: f64 = 0.01;
-/// Default `lambda_rec` of Eq. 3 (for a per-pixel mean reconstruction error).
-pub const DEFAULT_RECONSTRUCTION_WEIGHT: f64 = 1.0;
-/// Default `lambda_aux` of Eq. 4 (for a per-pixel mean transmission error).
-pub const DEFAULT_AUXILIARY_WEIGHT: f64 = 0.1;
+/// Default `lambda_rec` of Eq. 3, for fogvo-haze's Frobenius-norm `L_rec` (it grows with the square
+/// root of the pixel count: 0.005 suits 64x192 to 128x416 images).
+pub const DEFAULT_REC_WEIGHT: f64 = 0.005;
+/// Default `lambda_aux` of Eq. 4, for fogvo-haze's Frobenius-norm `L_aux`.
+pub const DEFAULT_AUX_WEIGHT: f64 = 0.005;
 
 /// The weights `lambda` of Eq. 13,
 ///
-/// `L = l_p L_p + l_s L_s + l_gan L_gan + l_cyc L_cyc + l_gra L_gra + l_per L_per (+ l_rec L_rec + l_aux L_aux)`.
+/// `L = l_p (L_photo + l_reg L_reg) + l_s L_s + l_gan L_gan + l_cyc L_cyc + l_gra L_gra + l_per L_per (+ l_rec L_rec + l_aux L_aux)`,
 ///
+/// named as the keys of a training config's `[loss]` table. `mask_reg` is Eq. 5's `lambda_reg`,
+/// relative to `photometric`: the `mask_reg` term enters the sum with `photometric * mask_reg`.
 /// The paper gives no values; the defaults (the `DEFAULT_*_WEIGHT` constants) are this project's
-/// choice: pixel 1, smoothness 1e-3, gan 0.01, cycle 0.1, gradient 0.5, perceptual 0.01,
-/// reconstruction 1, auxiliary 0.1. In TOML every field is optional (missing ones take the default)
-/// and unknown fields are an error:
+/// choice and those of its shipped configs: photometric 1, mask_reg 0.2, smoothness 1e-3, gan 0.01,
+/// cycle 0.1, gradient 0.5, perceptual 0.01, rec 0.005, aux 0.005. In TOML every field is optional
+/// (missing ones take the default) and unknown fields are an error:
 ///
 /// ```
 /// let w: fogvo_losses::LossWeights = serde_json::from_str(r#"{ "cycle": 0.5 }"#).unwrap();
 /// assert_eq!(w.cycle, 0.5);
-/// assert_eq!(w.pixel, fogvo_losses::DEFAULT_PIXEL_WEIGHT);
+/// assert_eq!(w.photometric, fogvo_losses::DEFAULT_PHOTOMETRIC_WEIGHT);
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct LossWeights {
     /// `lambda_p` of the Eq. 5 pixel loss.
-    pub pixel: f64,
+    pub photometric: f64,
+    /// `lambda_reg` of Eq. 5's explainability regulariser (relative to `photometric`).
+    pub mask_reg: f64,
     /// `lambda_s` of the Eq. 6 smoothness (at scale 0).
     pub smoothness: f64,
     /// `lambda_gan` of the Eq. 9 generator loss.
@@ -102,38 +115,40 @@ pub struct LossWeights {
     /// `lambda_per` of the Eq. 12 perceptual loss.
     pub perceptual: f64,
     /// `lambda_rec` of the Eq. 3 hazy-image reconstruction loss.
-    pub reconstruction: f64,
+    pub rec: f64,
     /// `lambda_aux` of the Eq. 4 auxiliary transmission loss.
-    pub auxiliary: f64,
+    pub aux: f64,
 }
 
 impl Default for LossWeights {
     fn default() -> Self {
         Self {
-            pixel: DEFAULT_PIXEL_WEIGHT,
+            photometric: DEFAULT_PHOTOMETRIC_WEIGHT,
+            mask_reg: DEFAULT_MASK_REG_WEIGHT,
             smoothness: DEFAULT_SMOOTHNESS_WEIGHT,
             gan: DEFAULT_GAN_WEIGHT,
             cycle: DEFAULT_CYCLE_WEIGHT,
             gradient: DEFAULT_GRADIENT_WEIGHT,
             perceptual: DEFAULT_PERCEPTUAL_WEIGHT,
-            reconstruction: DEFAULT_RECONSTRUCTION_WEIGHT,
-            auxiliary: DEFAULT_AUXILIARY_WEIGHT,
+            rec: DEFAULT_REC_WEIGHT,
+            aux: DEFAULT_AUX_WEIGHT,
         }
     }
 }
 
 impl LossWeights {
-    /// The weight of `term`.
+    /// The weight `term` enters the sum with (`photometric * mask_reg` for [`LossTerm::MaskReg`]).
     pub fn weight(&self, term: LossTerm) -> f64 {
         match term {
-            LossTerm::Pixel => self.pixel,
+            LossTerm::Cycle => self.cycle,
+            LossTerm::Photometric => self.photometric,
+            LossTerm::MaskReg => self.photometric * self.mask_reg,
             LossTerm::Smoothness => self.smoothness,
             LossTerm::Gan => self.gan,
-            LossTerm::Cycle => self.cycle,
             LossTerm::Gradient => self.gradient,
             LossTerm::Perceptual => self.perceptual,
-            LossTerm::Reconstruction => self.reconstruction,
-            LossTerm::Auxiliary => self.auxiliary,
+            LossTerm::Rec => self.rec,
+            LossTerm::Aux => self.aux,
         }
     }
 
@@ -142,14 +157,24 @@ impl LossWeights {
         self.weight(term) != 0.0
     }
 
-    /// Every weight must be finite and >= 0.
+    /// Every weight must be finite and >= 0 (the error names the field).
     pub fn validate(&self) -> Result<(), LossError> {
-        for term in LossTerm::ALL {
-            let w = self.weight(term);
+        let fields = [
+            ("photometric", self.photometric),
+            ("mask_reg", self.mask_reg),
+            ("smoothness", self.smoothness),
+            ("gan", self.gan),
+            ("cycle", self.cycle),
+            ("gradient", self.gradient),
+            ("perceptual", self.perceptual),
+            ("rec", self.rec),
+            ("aux", self.aux),
+        ];
+        for (name, w) in fields {
             if !(w.is_finite() && w >= 0.0) {
                 return Err(LossError::Parameter {
                     function: "LossWeights::validate",
-                    name: term.name(),
+                    name,
                     value: w,
                     reason: "a loss weight must be finite and >= 0",
                 });
@@ -163,36 +188,39 @@ impl LossWeights {
 /// variant does not use it), which leaves it out of the sum and the log.
 #[derive(Debug, Default)]
 pub struct LossTerms {
-    /// Eq. 5 `L_p`.
-    pub pixel: Option<Tensor>,
+    /// Eq. 10 `L_cyc`.
+    pub cycle: Option<Tensor>,
+    /// Eq. 5's photometric part.
+    pub photometric: Option<Tensor>,
+    /// Eq. 5's `L_reg(M)`.
+    pub mask_reg: Option<Tensor>,
     /// Eq. 6 `L_s`.
     pub smoothness: Option<Tensor>,
     /// Eq. 9 generator part of `L_gan`.
     pub gan: Option<Tensor>,
-    /// Eq. 10 `L_cyc`.
-    pub cycle: Option<Tensor>,
     /// Eq. 11 `L_gra`.
     pub gradient: Option<Tensor>,
     /// Eq. 12 `L_per`.
     pub perceptual: Option<Tensor>,
     /// Eq. 3 `L_rec`.
-    pub reconstruction: Option<Tensor>,
+    pub rec: Option<Tensor>,
     /// Eq. 4 `L_aux`.
-    pub auxiliary: Option<Tensor>,
+    pub aux: Option<Tensor>,
 }
 
 impl LossTerms {
     /// The tensor of `term`, if computed.
     pub fn get(&self, term: LossTerm) -> Option<&Tensor> {
         match term {
-            LossTerm::Pixel => self.pixel.as_ref(),
+            LossTerm::Cycle => self.cycle.as_ref(),
+            LossTerm::Photometric => self.photometric.as_ref(),
+            LossTerm::MaskReg => self.mask_reg.as_ref(),
             LossTerm::Smoothness => self.smoothness.as_ref(),
             LossTerm::Gan => self.gan.as_ref(),
-            LossTerm::Cycle => self.cycle.as_ref(),
             LossTerm::Gradient => self.gradient.as_ref(),
             LossTerm::Perceptual => self.perceptual.as_ref(),
-            LossTerm::Reconstruction => self.reconstruction.as_ref(),
-            LossTerm::Auxiliary => self.auxiliary.as_ref(),
+            LossTerm::Rec => self.rec.as_ref(),
+            LossTerm::Aux => self.aux.as_ref(),
         }
     }
 }

@@ -36,7 +36,8 @@ pub struct PoseNetConfig {
     pub dropout: f64,
     /// LSTM hidden units per direction.
     pub lstm_hidden: i64,
-    /// LSTM layers (bidirectional).
+    /// LSTM layers (bidirectional); 0 = no LSTM and no initial-pose head: each pair's pose is
+    /// regressed from its own features, SfMLearner's pose CNN.
     pub lstm_layers: i64,
     /// Whether the network predicts explainability masks.
     pub predict_masks: bool,
@@ -119,8 +120,8 @@ pub struct PoseNet {
     encoder: ResNetEncoder,
     fc1: Linear,
     fc2: Linear,
-    init_pose: Linear,
-    lstm: BiLstm,
+    /// The per-pair initial-pose head and the BiLSTM (absent with `lstm_layers = 0`).
+    recurrent: Option<(Linear, BiLstm)>,
     regressor: Linear,
     mask_decoder: Option<Decoder>,
     config: PoseNetConfig,
@@ -154,16 +155,21 @@ impl PoseNet {
         let ch = encoder.feature_channels();
         let fc1 = linear(&(path / "fc1"), ch[NUM_FEATURES - 1], config.feature_dim)?;
         let fc2 = linear(&(path / "fc2"), config.feature_dim, config.feature_dim)?;
-        let init_pose = linear(&(path / "init_pose"), config.feature_dim, POSE_DOF)?;
-        let lstm_config = LstmConfig {
-            input_size: config.feature_dim + POSE_DOF,
-            hidden_size: config.lstm_hidden,
-            num_layers: config.lstm_layers,
-            bidirectional: true,
-            dropout: 0.0,
+        let (recurrent, regressor_in) = if config.lstm_layers == 0 {
+            (None, config.feature_dim)
+        } else {
+            let init_pose = linear(&(path / "init_pose"), config.feature_dim, POSE_DOF)?;
+            let lstm_config = LstmConfig {
+                input_size: config.feature_dim + POSE_DOF,
+                hidden_size: config.lstm_hidden,
+                num_layers: config.lstm_layers,
+                bidirectional: true,
+                dropout: 0.0,
+            };
+            let lstm = BiLstm::new(&(path / "lstm"), &lstm_config)?;
+            (Some((init_pose, lstm)), 2 * config.lstm_hidden)
         };
-        let lstm = BiLstm::new(&(path / "lstm"), &lstm_config)?;
-        let mut regressor = linear(&(path / "regressor"), 2 * config.lstm_hidden, POSE_DOF)?;
+        let mut regressor = linear(&(path / "regressor"), regressor_in, POSE_DOF)?;
         if let Some(p0) = config.initial_pose {
             if !(config.pose_scale.is_finite() && config.pose_scale != 0.0)
                 || p0.iter().any(|v| !v.is_finite())
@@ -194,8 +200,7 @@ impl PoseNet {
             encoder,
             fc1,
             fc2,
-            init_pose,
-            lstm,
+            recurrent,
             regressor,
             mask_decoder,
             config: config.clone(),
@@ -255,22 +260,46 @@ impl PoseNet {
             .forward(&f)?
             .f_relu()?
             .f_dropout(self.config.dropout, train)?;
-        let initial = self
-            .init_pose
+        let Some((init_pose, lstm)) = &self.recurrent else {
+            // SfMLearner's pose CNN: each pair's pose from its own features.
+            let poses = self
+                .regressor
+                .forward(&f)?
+                .f_mul_scalar(self.config.pose_scale)?
+                .f_view([b, n, POSE_DOF])?;
+            let masks = self.masks(&features, b, n, with_masks)?;
+            return Ok(PoseOutput {
+                initial_poses: poses.shallow_clone(),
+                poses,
+                masks,
+            });
+        };
+        let initial = init_pose
             .forward(&f)?
             .f_mul_scalar(self.config.pose_scale)?
             .f_view([b, n, POSE_DOF])?;
         let zeros = Tensor::f_zeros([b, 1, POSE_DOF], (initial.kind(), initial.device()))?;
         let previous = Tensor::f_cat(&[&zeros, &initial.f_narrow(1, 0, n - 1)?], 1)?;
         let lstm_in = Tensor::f_cat(&[&f.f_view([b, n, self.config.feature_dim])?, &previous], 2)?;
-        let hidden = self.lstm.forward_t(&lstm_in, train)?;
+        let hidden = lstm.forward_t(&lstm_in, train)?;
         let poses = self
             .regressor
             .forward(&hidden)?
             .f_mul_scalar(self.config.pose_scale)?;
-        let masks = match self.mask_decoder.as_ref().filter(|_| with_masks) {
+        let masks = self.masks(&features, b, n, with_masks)?;
+        Ok(PoseOutput {
+            poses,
+            initial_poses: initial,
+            masks,
+        })
+    }
+
+    /// The explainability masks of the pairs' encoder features, (B, n, h_s, w_s) per scale; empty
+    /// without a mask decoder or when not asked for.
+    fn masks(&self, features: &[Tensor], b: i64, n: i64, with_masks: bool) -> Result<Vec<Tensor>> {
+        Ok(match self.mask_decoder.as_ref().filter(|_| with_masks) {
             Some(dec) => dec
-                .forward(&features)?
+                .forward(features)?
                 .into_iter()
                 .map(|m| {
                     let s = m.size();
@@ -278,11 +307,6 @@ impl PoseNet {
                 })
                 .collect::<Result<Vec<_>>>()?,
             None => Vec::new(),
-        };
-        Ok(PoseOutput {
-            poses,
-            initial_poses: initial,
-            masks,
         })
     }
 

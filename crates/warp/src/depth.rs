@@ -70,12 +70,17 @@ pub enum MeanOver {
     /// One mean over every pixel of the batch: the batch's depth has harmonic mean `mean_depth`, and
     /// the network's ratios between images are kept.
     Batch,
+    /// One mean over each run of `n` consecutive images of the batch (the frames of one snippet,
+    /// when the batch is B snippets of `n` frames flattened): one depth unit per snippet, so the
+    /// translations of every pair of the snippet share it. The batch size must be a multiple of `n`.
+    Groups(i64),
 }
 
 /// Depth with the global scale taken out (after Wang et al., CVPR 2018, "Learning depth from
 /// monocular videos using direct methods"): the inverse depth `x = 1/max_depth + (1/min_depth -
 /// 1/max_depth) s` (the bounded map of [`disp_to_depth`]) is divided by its mean `m` over each image
-/// ([`MeanOver::Image`]) or over the whole batch ([`MeanOver::Batch`]), and
+/// ([`MeanOver::Image`]), over the whole batch ([`MeanOver::Batch`]) or over each group of `n`
+/// consecutive images ([`MeanOver::Groups`]), and
 /// `depth = mean_depth / (x / m) = mean_depth * m / x`.
 ///
 /// `disp` is (B, 1, H, W). A photometric loss on a warp with this depth cannot change the common
@@ -104,10 +109,24 @@ pub fn mean_normalised_depth(
         });
     }
     let inverse = scaled_disparity(disp, min_depth, max_depth)?;
-    let dims: &[i64] = match over {
-        MeanOver::Image => &[1, 2, 3],
-        MeanOver::Batch => &[0, 1, 2, 3],
+    let mean = match over {
+        MeanOver::Image => inverse.mean_dim(Some(&[1i64, 2, 3][..]), true, inverse.kind()),
+        MeanOver::Batch => inverse.mean_dim(Some(&[0i64, 1, 2, 3][..]), true, inverse.kind()),
+        MeanOver::Groups(n) => {
+            let s = inverse.size();
+            if n < 1 || s[0] % n != 0 {
+                return Err(WarpError::Shape {
+                    arg: "disp",
+                    expected: format!("(B, 1, H, W) with B a multiple of the group size {n}"),
+                    got: s,
+                });
+            }
+            inverse
+                .f_view([s[0] / n, n, s[1], s[2], s[3]])?
+                .f_mean_dim(Some(&[1i64, 2, 3, 4][..]), true, inverse.kind())?
+                .f_expand([s[0] / n, n, 1, 1, 1], false)?
+                .f_reshape([s[0], 1, 1, 1])?
+        }
     };
-    let mean = inverse.mean_dim(Some(dims), true, inverse.kind());
     Ok((mean / inverse) * mean_depth)
 }

@@ -93,7 +93,7 @@ impl Model {
 
     /// Relative motions `T_{i+1<-i}` (maps points of frame i to frame i+1) of windows of
     /// `length` frames starting at each of `starts`, from `frames` (N, 3, H, W).
-    fn window_motions(
+    pub fn window_motions(
         &self,
         frames: &Tensor,
         starts: &[usize],
@@ -148,7 +148,8 @@ pub fn relative_motions(poses: &[Matrix4<f64>]) -> Vec<Matrix4<f64>> {
         .collect()
 }
 
-fn tum_of(poses: &[Matrix4<f64>], times: &[f64]) -> Vec<TumPose> {
+/// TUM poses (quaternions) of 4x4 camera poses at `times`.
+pub fn tum_of(poses: &[Matrix4<f64>], times: &[f64]) -> Vec<TumPose> {
     poses
         .iter()
         .zip(times)
@@ -245,14 +246,15 @@ pub fn eval_depth(model: &Model, o: &DepthEvalOptions, out: &Path) -> Result<Dep
     Ok(mean_depth_errors(&per_image)?)
 }
 
-/// The per-row-mean depth baseline: for each image row, the mean ground-truth depth of that row
-/// over the training frames (every `every`-th), predicted for every test image; scored like a model.
-pub fn eval_row_mean_depth(
+/// The per-row-mean depth prior: for each image row, the mean ground-truth depth of that row (valid
+/// pixels below `cap`) over every `stride`-th training frame. Returns `(width, height, rows)`.
+pub fn row_mean_prior(
     data: &Path,
     train: &[String],
     camera: &str,
-    o: &DepthEvalOptions,
-) -> Result<DepthScores> {
+    cap: f64,
+    stride: usize,
+) -> Result<(usize, usize, Vec<f32>)> {
     let mut sums: Vec<f64> = Vec::new();
     let mut counts: Vec<f64> = Vec::new();
     let mut size = None;
@@ -261,7 +263,7 @@ pub fn eval_row_mean_depth(
         let Some(dir) = seq.depth_dir.clone() else {
             continue;
         };
-        for img in seq.images.iter().step_by(o.every.max(1) * 2) {
+        for img in seq.images.iter().step_by(stride.max(1)) {
             let gt = read_depth_png(&dir.join(img.file_name().context("frame name")?))?;
             if size.is_none() {
                 size = Some((gt.width(), gt.height()));
@@ -274,7 +276,7 @@ pub fn eval_row_mean_depth(
             for v in 0..gt.height() {
                 for u in 0..gt.width() {
                     let d = gt.data()[v * gt.width() + u] as f64;
-                    if d > 1e-3 && d < o.cap {
+                    if d > 1e-3 && d < cap {
                         sums[v] += d;
                         counts[v] += 1.0;
                     }
@@ -295,6 +297,18 @@ pub fn eval_row_mean_depth(
             }
         })
         .collect();
+    Ok((gw, gh, rows))
+}
+
+/// The per-row-mean depth baseline: for each image row, the mean ground-truth depth of that row
+/// over the training frames (every `every`-th), predicted for every test image; scored like a model.
+pub fn eval_row_mean_depth(
+    data: &Path,
+    train: &[String],
+    camera: &str,
+    o: &DepthEvalOptions,
+) -> Result<DepthScores> {
+    let (gw, gh, rows) = row_mean_prior(data, train, camera, o.cap, o.every.max(1) * 2)?;
     let cfg = depth_config(o);
     let mut per_image = Vec::new();
     for name in &o.sequences {
@@ -461,15 +475,9 @@ pub fn eval_pose_sequence(
     score_pose(&seq, &snippets, &integrate(&pair_motion), out)
 }
 
-/// The constant-velocity ("mean odometry") baseline: the mean ground-truth frame-to-frame motion of
-/// the training sequences (mean 6-vector), applied at every frame of the test sequence.
-pub fn eval_constant_velocity(
-    data: &Path,
-    train: &[String],
-    camera: &str,
-    name: &str,
-    out: &Path,
-) -> Result<PoseResult> {
+/// The mean ground-truth frame-to-frame motion (mean 6-vector `[w, t]` of `T_{i+1<-i}`) of the
+/// training sequences: the constant-velocity ("mean odometry") baseline's motion.
+pub fn mean_training_motion(data: &Path, train: &[String], camera: &str) -> Result<[f64; 6]> {
     let mut sum = [0.0f64; 6];
     let mut count = 0.0;
     for t in train {
@@ -486,7 +494,19 @@ pub fn eval_constant_velocity(
     if count == 0.0 {
         bail!("no training poses to build the constant-velocity baseline from");
     }
-    let mean: [f64; 6] = std::array::from_fn(|k| sum[k] / count);
+    Ok(std::array::from_fn(|k| sum[k] / count))
+}
+
+/// The constant-velocity ("mean odometry") baseline: the mean ground-truth frame-to-frame motion of
+/// the training sequences (mean 6-vector), applied at every frame of the test sequence.
+pub fn eval_constant_velocity(
+    data: &Path,
+    train: &[String],
+    camera: &str,
+    name: &str,
+    out: &Path,
+) -> Result<PoseResult> {
+    let mean = mean_training_motion(data, train, camera)?;
     let m = wcpu::pose_vec_to_matrix(&mean);
     let seq = SequenceFiles::open(data, name, camera)?;
     let n = seq.images.len();

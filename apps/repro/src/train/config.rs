@@ -9,6 +9,8 @@ use std::path::Path;
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 
+pub use super::recipe::{ExperimentalConfig, RecipeConfig};
+
 /// A whole training configuration (the root of a `configs/<variant>.toml`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -27,6 +29,13 @@ pub struct TrainConfig {
     pub optim: OptimConfig,
     /// Model-based haze priors used by L_rec / L_aux (Eq. 3, 4).
     pub haze: HazeConfig,
+    /// How the view synthesis is arranged around the paper's terms (target frame, auto-mask,
+    /// loss resolution, depth unit, pose-net start); absent = the recipe before the table existed.
+    #[serde(default)]
+    pub recipe: RecipeConfig,
+    /// Switches kept from earlier investigations, one value in every shipped config.
+    #[serde(default)]
+    pub experimental: ExperimentalConfig,
 }
 
 /// Run control.
@@ -49,6 +58,17 @@ pub struct RunConfig {
     pub sample_every: u64,
     /// Number of CPU threads for libtorch (0 = leave libtorch's default).
     pub threads: usize,
+    /// Measure the learning curve (ATE-5 of the test sequences, AbsRel) every this many steps on
+    /// the first `eval_frames` test frames, beside the trivial baselines (0 = never; train/curve.rs).
+    #[serde(default)]
+    pub eval_every: u64,
+    /// Frames of each test sequence in the learning curve's subset (0 = all).
+    #[serde(default = "default_eval_frames")]
+    pub eval_frames: usize,
+}
+
+fn default_eval_frames() -> usize {
+    200
 }
 
 /// Data selection and sizes.
@@ -125,32 +145,6 @@ pub struct ModelConfig {
     /// images box-filtered around `u = f m`, `c_s = c/f`).
     #[serde(default)]
     pub pyramid_grid: Grid,
-    /// The pose every pair starts from, `[wx, wy, wz, tx, ty, tz]`: the pose net's last layer starts
-    /// at zero weights with the bias that gives it (`fogvo_nets::PoseNetConfig::initial_pose`;
-    /// docs/METHOD.md item 15). Empty (the default, so older run folders load as they ran): PyTorch's
-    /// random initialisation.
-    #[serde(default)]
-    pub initial_pose: Vec<f64>,
-}
-
-impl ModelConfig {
-    /// `initial_pose` as the pose net wants it: `None` when empty, else exactly six values.
-    pub fn initial_pose(&self) -> anyhow::Result<Option<[f64; 6]>> {
-        if self.initial_pose.is_empty() {
-            return Ok(None);
-        }
-        let p: [f64; 6] = self
-            .initial_pose
-            .clone()
-            .try_into()
-            .map_err(|v: Vec<f64>| {
-                anyhow::anyhow!(
-                    "model.initial_pose needs 6 values [wx, wy, wz, tx, ty, tz] or none, got {}",
-                    v.len()
-                )
-            })?;
-        Ok(Some(p))
-    }
 }
 
 /// `[model] pyramid_grid`: mirrors [`fogvo_warp::PyramidGrid`], and picks the decoders' up-sampling.
@@ -200,18 +194,10 @@ pub struct MethodConfig {
     pub multitask_depth: bool,
     /// Explainability masks from the pose net weighting Eq. 5 (with L_reg).
     pub explainability_mask: bool,
-    /// Stop the gradient of the backward half at its input `Î_pre` (docs/METHOD.md, item 5): the
-    /// synthesised frame is training data for the backward half, which then cannot pull the forward
-    /// half towards zero motion (where the two warps cancel and the backward loss vanishes).
-    /// Default `true`; `false` back-propagates the backward losses through `Î_pre` into the forward half.
+    /// The pose net's BiLSTM over the snippet's pairs (Section 3.B; `[model] lstm_*` sizes it).
+    /// `false`: each pair's pose from its own features, the pose CNN of SfMLearner and monodepth2.
     #[serde(default = "default_true")]
-    pub detach_backward_input: bool,
-    /// Let the backward half's losses train the depth network through `D_cur` (`true`), or use `D_cur`
-    /// as a constant there (`false`, the default): the backward half then trains the pose network (and
-    /// L_cyc both pose estimates) while depth learns from the forward half. With `true` the disparity
-    /// saturated (depth at its lower bound everywhere) within 50 demo steps (docs/METHOD.md, item 5).
-    #[serde(default)]
-    pub backward_depth_grad: bool,
+    pub pose_lstm: bool,
 }
 
 fn default_true() -> bool {
@@ -246,53 +232,6 @@ pub struct LossConfig {
     pub vgg_weights: String,
     /// torchvision `features` index whose output feeds L_per (25 = relu5_1).
     pub vgg_layer: usize,
-    /// Restrict the image losses (Eq. 5, 11, 12) to the warp's valid pixels (`true`), or count every
-    /// pixel with the border-padded reconstruction (`false`, monodepth2's practice; the default).
-    /// A masked mean over valid pixels has a degenerate minimum: depth driven to its lower bound
-    /// projects almost every pixel out of view and leaves a mean over a few pixels (docs/METHOD.md).
-    #[serde(default)]
-    pub valid_mask: bool,
-    /// Compute the pixel and gradient losses of every scale at the input resolution (`true`,
-    /// monodepth2's practice: `disp_s` and the explainability mask bilinearly upsampled to H x W, full-size
-    /// images and K), or at the scale's own resolution (`false`, SfMLearner's pyramid; the default).
-    /// Smoothness stays at each scale's resolution. docs/RESULTS.md, section 3.2: with the pyramid the
-    /// coarse heads of the 128x416 runs saturated at the lower depth bound; with this option, in one
-    /// 128x416 run, every scale did.
-    #[serde(default)]
-    pub full_resolution_scales: bool,
-    /// `0` (the default): the warps use DESIGN.md's bounded depth, `disp_to_depth(s)`. `c > 0`: they
-    /// use `fogvo_warp::mean_normalised_depth(s, c)`: the inverse depth divided by its mean (over the
-    /// pixels `normalise_over` names) and the depth scaled to harmonic mean `c` (after Wang et al.
-    /// 2018), so the image losses cannot move the depth net's global scale (docs/METHOD.md, item 13;
-    /// docs/RESULTS.md, section 3). Evaluation is unaffected: depth is median-scaled and poses
-    /// scale-aligned there.
-    #[serde(default)]
-    pub normalised_mean_depth: f64,
-    /// Which pixels share the mean of `normalised_mean_depth`: `image` (each image its own, as Wang et
-    /// al.; the default, so run folders written before this key load unchanged) or `batch` (one mean for
-    /// all the frames a warp sees, keeping the depth net's ratios between images).
-    #[serde(default)]
-    pub normalise_over: NormaliseOver,
-}
-
-/// `[loss] normalise_over`: the mean of the mean-normalised depth is per `image` or per `batch`.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum NormaliseOver {
-    /// Each image separately (`fogvo_warp::MeanOver::Image`).
-    #[default]
-    Image,
-    /// All frames of the warp's batch together (`fogvo_warp::MeanOver::Batch`).
-    Batch,
-}
-
-impl From<NormaliseOver> for fogvo_warp::MeanOver {
-    fn from(n: NormaliseOver) -> Self {
-        match n {
-            NormaliseOver::Image => fogvo_warp::MeanOver::Image,
-            NormaliseOver::Batch => fogvo_warp::MeanOver::Batch,
-        }
-    }
 }
 
 /// Adam settings (generator and discriminator have separate optimisers).
@@ -336,12 +275,16 @@ pub struct HazeConfig {
 }
 
 impl TrainConfig {
-    /// This config (the `--base` of `repro ablation`) with `variant`'s name and `[method]` switches:
-    /// sizes, schedule (including the warm-up `[optim] backward_start_step`), loss weights and data all
-    /// come from `self`, so the rows of an ablation differ only in their modules.
+    /// This config (the `--base` of `repro ablation`) with `variant`'s name, `[method]` switches,
+    /// `[loss]` and `[recipe]`: sizes, schedule (including the warm-up `[optim] backward_start_step`),
+    /// data and `[experimental]` come from `self`. The five paper variants share one `[loss]` and
+    /// `[recipe]` (a test checks it), so their rows differ only in their modules; the comparison
+    /// presets (`sfmlearner`, `monodepth2`) bring their own losses and recipe.
     pub fn with_variant(&self, variant: &TrainConfig) -> TrainConfig {
         let mut c = self.clone();
         c.method = variant.method;
+        c.loss = variant.loss.clone();
+        c.recipe = variant.recipe.clone();
         c.run.name = variant.run.name.clone();
         c
     }
@@ -358,6 +301,22 @@ impl TrainConfig {
         let text = std::fs::read_to_string(path)
             .with_context(|| format!("reading config {}", path.display()))?;
         Self::from_toml_str(&text).with_context(|| format!("in config {}", path.display()))
+    }
+
+    /// The Eq. 13 weights of `[loss]`, as fogvo-losses' [`fogvo_losses::LossWeights`] (same names).
+    pub fn weights(&self) -> fogvo_losses::LossWeights {
+        let l = &self.loss;
+        fogvo_losses::LossWeights {
+            photometric: l.photometric,
+            mask_reg: l.mask_reg,
+            smoothness: l.smoothness,
+            gan: l.gan,
+            cycle: l.cycle,
+            gradient: l.gradient,
+            perceptual: l.perceptual,
+            rec: l.rec,
+            aux: l.aux,
+        }
     }
 
     /// Serialises to TOML (written into the run dir as `config.toml`).
@@ -397,21 +356,13 @@ impl TrainConfig {
                 m.decoder_channels.len()
             );
         }
-        let c = self.loss.normalised_mean_depth;
-        if !(c.is_finite() && c >= 0.0) {
-            bail!("loss.normalised_mean_depth must be 0 (off) or a positive number, got {c}");
-        }
         if !(m.pose_scale.is_finite() && m.pose_scale > 0.0) {
             bail!(
                 "model.pose_scale must be a positive number, got {}",
                 m.pose_scale
             );
         }
-        if let Some(p0) = m.initial_pose()? {
-            if p0.iter().any(|v| !v.is_finite()) {
-                bail!("model.initial_pose must hold finite numbers, got {p0:?}");
-            }
-        }
+        self.recipe.validate(d.snippet_length)?;
         if !(1..=4).contains(&m.scales) {
             bail!("model.scales must be in 1..=4, got {}", m.scales);
         }
@@ -516,6 +467,8 @@ mod tests {
         cpu_model.pyramid_grid = demo.model.pyramid_grid;
         assert_eq!(cpu_model, demo.model);
         assert_eq!(cpu.loss, demo.loss);
+        assert_eq!(cpu.recipe, demo.recipe);
+        assert_eq!(cpu.experimental, demo.experimental);
         assert!(cpu.optim.backward_start_step > 0);
         let mut cpu_optim = cpu.optim.clone();
         cpu_optim.backward_start_step = demo.optim.backward_start_step;
@@ -530,6 +483,8 @@ mod tests {
         let base = &seen[0].1;
         for (_, cfg) in &seen[1..5] {
             assert_eq!(cfg.loss, base.loss);
+            assert_eq!(cfg.recipe, base.recipe);
+            assert_eq!(cfg.experimental, base.experimental);
             assert_eq!(cfg.model, base.model);
             assert_eq!(cfg.optim, base.optim);
             assert_eq!(cfg.data, base.data);
@@ -575,18 +530,26 @@ mod tests {
         bad.loss.cycle = -1.0;
         assert!(bad.validate().is_err());
         let mut bad = cfg.clone();
-        bad.loss.normalised_mean_depth = -0.1;
+        bad.recipe.mean_depth = -0.1;
         let err = format!("{:#}", bad.validate().unwrap_err());
-        assert!(err.contains("loss.normalised_mean_depth"), "{err}");
+        assert!(err.contains("recipe.mean_depth"), "{err}");
+        let mut bad = cfg.clone();
+        bad.recipe.target = super::super::recipe::Target::Centre;
+        bad.data.snippet_length = 2;
+        let err = format!("{:#}", bad.validate().unwrap_err());
+        assert!(
+            err.contains("recipe.target") && err.contains("got 2"),
+            "{err}"
+        );
         let mut bad = cfg;
         bad.model.pose_scale = 0.0;
         let err = format!("{:#}", bad.validate().unwrap_err());
         assert!(err.contains("model.pose_scale"), "{err}");
         let mut bad = TrainConfig::from_toml_str(&text).unwrap();
-        bad.model.initial_pose = vec![0.0; 5];
+        bad.recipe.initial_pose = vec![0.0; 5];
         let err = format!("{:#}", bad.validate().unwrap_err());
         assert!(
-            err.contains("model.initial_pose") && err.contains("got 5"),
+            err.contains("recipe.initial_pose") && err.contains("got 5"),
             "{err}"
         );
         // The grid: absent -> centre (older run folders), a bad word names the key and the choices.

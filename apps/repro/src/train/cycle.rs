@@ -2,38 +2,41 @@
 //! build the forward half, the backward half, sum the configured losses (Eq. 13), then step the
 //! generator's and the discriminator's optimisers.
 //!
-//! For each consecutive pair (I_pre, I_cur) = (frame i, frame i+1) of a snippet:
+//! For each consecutive pair (I_pre, I_cur) = (frame i, frame i+1) of a snippet (`[recipe] target =
+//! "pair"`, the paper's reading):
 //! - forward half: `D_pre = Depth(I_pre)`, `p_f = Pose(I_pre, I_cur)` (pair i of the BiLSTM over
 //!   the snippet), `Î_pre = warp(I_cur, D_pre, T(p_f), K)`;
 //! - backward half: `D_cur = Depth(I_cur)`, `p_b = Pose(Î_pre, I_cur)` (the pose net on the
 //!   two-frame snippet [Î_pre, I_cur]), `Î_cur = warp(Î_pre, D_cur, T(p_b)^-1, K)`;
 //! - `L_cyc = || p_f - p_b ||` (Eq. 10), LSGAN with one shared discriminator (Eq. 7-9).
 //!
-//! The pixel, smoothness and gradient losses are computed at every pyramid scale (images
-//! area-downsampled, intrinsics scaled) and averaged over scales; GAN, perceptual, L_rec and L_aux
-//! at full resolution (see docs/METHOD.md).
+//! With `target = "centre"` (monodepth2) the forward half reconstructs the centre frame c from both
+//! neighbours with the per-pixel minimum of their errors, and the backward half runs on the pair
+//! (c, c+1) with `Î_pre` the reconstruction from c+1.
+//!
+//! Both halves are [`half_cycle`] on the per-scale [`Level`]s of the batch: the pixel and gradient
+//! losses at every pyramid scale, averaged over scales; GAN, perceptual, L_rec and L_aux at full
+//! resolution; Eq. 13 is fogvo-losses' [`total_loss`] with the `[loss]` weights (docs/METHOD.md).
 
 use std::collections::BTreeMap;
 
 use anyhow::{Context, Result, bail};
 use tch::{Kind, Tensor};
 
-use fogvo_haze::{
-    AirlightMethod, GuidedFilter, TraditionalTransmission, auxiliary_loss, estimate_airlight,
-    reconstruction_loss, traditional_transmission,
-};
 use fogvo_losses::{
-    PixelLoss, SourceReduction, SourceView, edge_aware_smoothness, gradient_loss,
-    lsgan_discriminator_loss, lsgan_generator_loss, perceptual_loss, pose_cycle_loss,
-    smoothness_scale_weight,
+    LossTerms, PixelLoss, SourceReduction, edge_aware_smoothness, lsgan_discriminator_loss,
+    lsgan_generator_loss, perceptual_loss, pose_cycle_loss, second_order_smoothness,
+    smoothness_scale_weight, total_loss,
 };
-use fogvo_warp::{
-    MAX_DEPTH, MIN_DEPTH, PyramidGrid, disp_to_depth, mean_normalised_depth, reconstruct, se3,
-};
+use fogvo_warp::se3;
 
 use super::adam::Adam;
-use super::config::{LossConfig, TrainConfig};
+use super::config::TrainConfig;
+use super::extras::{disparity_diagnostics, multitask_terms, pose_diagnostics};
+use super::half::{HalfLoss, HalfOutput, HalfScale, half_cycle};
+use super::levels::{self, Level};
 use super::model::Networks;
+use super::recipe::{BatchNormMode, SmoothnessForm, Target};
 
 /// A training batch: snippets `frames` (B, L, 3, H, W) RGB in [0, 1] and intrinsics `k` (B, 3, 3)
 /// in pixels of H x W.
@@ -54,16 +57,6 @@ impl fogvo_losses::FeatureExtractor for VggExtractor<'_> {
     }
 }
 
-/// A named loss term with its Eq. 13 weight.
-pub struct Term {
-    /// Log name (`photometric`, `smoothness`, ...).
-    pub name: &'static str,
-    /// Weight lambda.
-    pub weight: f64,
-    /// Scalar value (with graph).
-    pub value: Tensor,
-}
-
 /// Images kept for the PNG samples (first snippet of the batch, first pair, detached, CPU).
 pub struct Sample {
     /// I_pre (3, H, W).
@@ -82,8 +75,8 @@ pub struct Sample {
 
 /// The generator's side of a step.
 pub struct GeneratorPass {
-    /// Every weighted term of Eq. 13 (the sum is the generator loss).
-    pub terms: Vec<Term>,
+    /// Every computed term of Eq. 13, unweighted (`fogvo_losses::total_loss` weighs and sums them).
+    pub terms: LossTerms,
     /// Unweighted diagnostics logged beside the terms (not optimised).
     pub diagnostics: BTreeMap<String, f64>,
     /// (real, synthesised) image pairs the discriminator judges: forward (and backward) half.
@@ -104,28 +97,290 @@ pub struct ModuleCalls {
     pub discriminator: usize,
 }
 
-/// Repeats each batch item's intrinsics for its `n` pairs: (B, 3, 3) -> (B n, 3, 3).
-fn per_pair(k: &Tensor, n: i64) -> Tensor {
-    let b = k.size()[0];
-    k.unsqueeze(1)
-        .expand([b, n, 3, 3], false)
-        .reshape([b * n, 3, 3])
+/// A non-finite loss or gradient: nothing was updated, so the networks keep their last finite state.
+#[derive(Debug, thiserror::Error)]
+#[error("non-finite loss: term `{term}` = {value} at step {step}")]
+pub struct NonFinite {
+    /// The term (or gradient norm) that was not finite.
+    pub term: String,
+    /// Its value.
+    pub value: f64,
+    /// The step.
+    pub step: u64,
 }
 
-/// Checks a scalar term for finiteness; the error names the term and the step.
-pub fn check_finite(name: &str, value: f64, step: u64) -> Result<()> {
-    if !value.is_finite() {
-        bail!("non-finite loss: term `{name}` = {value} at step {step}");
+/// Checks a scalar term for finiteness; the [`NonFinite`] error names the term and the step.
+pub fn check_finite(name: &str, value: f64, step: u64) -> Result<(), NonFinite> {
+    if value.is_finite() {
+        Ok(())
+    } else {
+        Err(NonFinite {
+            term: name.to_string(),
+            value,
+            step,
+        })
     }
-    Ok(())
 }
 
-fn pixel(cfg: &TrainConfig) -> PixelLoss {
-    PixelLoss {
-        alpha: cfg.loss.ssim_alpha,
-        mask_reg_weight: cfg.loss.mask_reg,
-        reduction: SourceReduction::Mean,
+/// Which frames a half reconstructs from which, for snippets of `l` frames (`[recipe] target`).
+struct Arrangement {
+    /// First target frame of each snippet, and the number of targets.
+    first: i64,
+    count: i64,
+    /// Each source view: its first frame, and whether the pair poses relating it to the target
+    /// (pairs `first.min(source)..`) are inverted (a source before its target).
+    sources: Vec<(i64, bool)>,
+    /// The view whose reconstruction the discriminator judges and the backward half takes as Î_pre.
+    synth: usize,
+}
+
+impl Arrangement {
+    fn new(target: Target, l: i64) -> Self {
+        match target {
+            // Every pair (i, i+1): I_pre = frame i from I_cur = frame i+1, T_cur_pre = T(p_i).
+            Target::Pair => Arrangement {
+                first: 0,
+                count: l - 1,
+                sources: vec![(1, false)],
+                synth: 0,
+            },
+            // The centre frame c from c-1 (T_{c-1,c} = T(p_{c-1})^-1) and c+1 (T_{c+1,c} = T(p_c)).
+            Target::Centre => {
+                let c = (l - 1) / 2;
+                Arrangement {
+                    first: c,
+                    count: 1,
+                    sources: vec![(c - 1, true), (c + 1, false)],
+                    synth: 1,
+                }
+            }
+        }
     }
+
+    /// The pair whose pose relates source frame `src` to the target frames (`count` of them).
+    fn pair(&self, src: i64) -> i64 {
+        self.first.min(src)
+    }
+}
+
+/// The pair poses `first..first + count` of each snippet from `poses` (B, n, ...): (B count, ...).
+fn pairs_of(poses: &Tensor, first: i64, count: i64) -> Tensor {
+    let s = poses.size();
+    let mut shape = vec![s[0] * count];
+    shape.extend_from_slice(&s[2..]);
+    poses.narrow(1, first, count).reshape(shape)
+}
+
+fn half_loss(cfg: &TrainConfig, reduction: SourceReduction) -> HalfLoss {
+    HalfLoss {
+        pixel: PixelLoss {
+            alpha: cfg.loss.ssim_alpha,
+            mask_reg_weight: cfg.loss.mask_reg,
+            reduction,
+            auto_mask: cfg.recipe.auto_mask,
+        },
+        valid_mask: cfg.experimental.valid_mask,
+        gradient: cfg.method.robust_losses,
+    }
+}
+
+/// The forward half: `Î_tgt = warp(I_src, D_tgt, T_src_tgt(p_f), K)` for every source of the
+/// arrangement, at every scale. `t_pairs` are the pair transforms T(p_i) (B, n, 4, 4).
+fn forward_half(
+    cfg: &TrainConfig,
+    arr: &Arrangement,
+    levels: &[Level],
+    t_pairs: &Tensor,
+) -> Result<HalfOutput> {
+    let transforms = arr
+        .sources
+        .iter()
+        .map(|&(src, inverse)| {
+            let t = pairs_of(t_pairs, arr.pair(src), arr.count);
+            if inverse { Ok(se3::invert(&t)?) } else { Ok(t) }
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let scales = levels
+        .iter()
+        .map(|lv| {
+            Ok(HalfScale {
+                target: lv.frames(arr.first, arr.count),
+                depth: lv.depth(arr.first, arr.count, &cfg.recipe)?,
+                k: lv.k(arr.count),
+                sources: arr
+                    .sources
+                    .iter()
+                    .map(|&(s, _)| lv.frames(s, arr.count))
+                    .collect(),
+                masks: arr
+                    .sources
+                    .iter()
+                    .map(|&(s, _)| lv.masks(arr.pair(s), arr.count))
+                    .collect(),
+            })
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let reduction = if arr.sources.len() > 1 {
+        SourceReduction::Min
+    } else {
+        SourceReduction::Mean
+    };
+    half_cycle(&half_loss(cfg, reduction), &transforms, &scales)
+}
+
+/// What the backward half adds to the step.
+struct Backward {
+    half: HalfOutput,
+    /// Eq. 10 `L_cyc = || p_f - p_b ||`.
+    cycle: Tensor,
+    /// The current frames at scale 0 (N, 3, H, W), the targets of Î_cur.
+    target0: Tensor,
+}
+
+/// The backward half (Section 3.A): from `Î_pre` (the forward half's synthesised view) and the real
+/// `I_cur`, `p_b = Pose(Î_pre, I_cur)` and `Î_cur = warp(Î_pre, D_cur, T(p_b)^-1, K)`.
+fn backward_half(
+    cfg: &TrainConfig,
+    nets: &Networks,
+    arr: &Arrangement,
+    levels: &[Level],
+    fwd: &HalfOutput,
+    p_pairs: &Tensor,
+    diagnostics: &mut BTreeMap<String, f64>,
+) -> Result<Backward> {
+    let x = &cfg.experimental;
+    let (cur, n) = (arr.sources[arr.synth].0, arr.count);
+    // Î_pre enters the backward half as data (detached) unless configured otherwise.
+    let input: Vec<Tensor> = fwd
+        .warped
+        .iter()
+        .map(|w| {
+            if x.detach_backward_input {
+                w[arr.synth].detach()
+            } else {
+                w[arr.synth].shallow_clone()
+            }
+        })
+        .collect();
+    let target0 = levels[0].frames(cur, n);
+    let pairs = Tensor::stack(&[&input[0], &target0], 1); // (N, 2, 3, H, W)
+    let train_bn = cfg.recipe.backward_pose_bn == BatchNormMode::Train;
+    let pose_b = nets
+        .generator
+        .pose
+        .forward_t(&pairs, train_bn)
+        .context("pose network (backward half)")?;
+    let p_b = pose_b.poses.reshape([-1, 6]);
+    pose_diagnostics("bwd", &p_b, diagnostics);
+    let t_b_inv = se3::invert(&se3::pose_vec_to_matrix(&p_b)?)?;
+    let scales = levels
+        .iter()
+        .zip(&input)
+        .enumerate()
+        .map(|(s, (lv, src))| {
+            let depth = lv.depth(cur, n, &cfg.recipe)?;
+            let (h, w) = (src.size()[2], src.size()[3]);
+            let mask = pose_b
+                .masks
+                .get(s)
+                .map(|m| at_size(m, cfg, h, w).map(|m| m.reshape([-1, 1, h, w])))
+                .transpose()?;
+            Ok(HalfScale {
+                target: lv.frames(cur, n),
+                depth: if x.backward_depth_grad {
+                    depth
+                } else {
+                    depth.detach()
+                },
+                k: lv.k(n),
+                sources: vec![src.shallow_clone()],
+                masks: vec![mask],
+            })
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let half = half_cycle(&half_loss(cfg, SourceReduction::Mean), &[t_b_inv], &scales)?;
+    let p_f = pairs_of(p_pairs, arr.pair(cur), n);
+    Ok(Backward {
+        half,
+        cycle: pose_cycle_loss(&p_f, &p_b)?,
+        target0,
+    })
+}
+
+/// A backward-half mask (N, 1, h_s, w_s) at its loss size (the input's with full-resolution scales).
+fn at_size(m: &Tensor, cfg: &TrainConfig, h: i64, w: i64) -> Result<Tensor> {
+    let (hm, wm) = (m.size()[2], m.size()[3]);
+    if (hm, wm) == (h, w) {
+        return Ok(m.shallow_clone());
+    }
+    Ok(cfg.model.pyramid_grid.pyramid().upsample(m, h, w)?)
+}
+
+/// Eq. 6 (or SfMLearner's second-order form) on every frame's disparity at its own scale, weight
+/// 1/2^s, averaged over scales.
+fn smoothness(cfg: &TrainConfig, levels: &[Level]) -> Result<Tensor> {
+    let terms = levels
+        .iter()
+        .enumerate()
+        .map(|(s, lv)| {
+            let l = match cfg.recipe.smoothness_form {
+                SmoothnessForm::EdgeAware => {
+                    edge_aware_smoothness(&lv.disp_native, &lv.native_frames, None)?
+                }
+                SmoothnessForm::SecondOrder => second_order_smoothness(&lv.disp_native)?,
+            };
+            Ok(l * smoothness_scale_weight(s as u32))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    Ok(Tensor::stack(&terms, 0).mean(Kind::Float))
+}
+
+/// The generator's adversarial and perceptual terms over the halves' (real, synthesised) pairs at
+/// scale 0, each with its validity mask: LSGAN `sum_h E[(D(Î_h) - 1)^2]` (Eq. 8, 9) and
+/// `sum_h L_per(Î_h, I_h)` (Eq. 12).
+struct Judged {
+    gan: Option<Tensor>,
+    perceptual: Option<Tensor>,
+    d_pairs: Vec<(Tensor, Tensor)>,
+}
+
+fn judge(
+    cfg: &TrainConfig,
+    nets: &Networks,
+    halves: &[(Tensor, Tensor, Tensor)],
+    calls: &mut ModuleCalls,
+) -> Result<Judged> {
+    let mut out = Judged {
+        gan: None,
+        perceptual: None,
+        d_pairs: Vec::new(),
+    };
+    let vgg_ext = nets.vgg.as_ref().map(|(_, v)| VggExtractor(v));
+    for (i, (real, fake, valid)) in halves.iter().enumerate() {
+        // The forward half's GAN term needs `forward_gan`; the backward half always has one.
+        if cfg.method.forward_gan || i > 0 {
+            let (_, disc) = nets
+                .disc
+                .as_ref()
+                .context("the GAN terms need the discriminator")?;
+            calls.discriminator += 1;
+            let g = lsgan_generator_loss(&disc.forward_t(fake, true)?)?;
+            out.gan = Some(accumulate(out.gan, g));
+            out.d_pairs
+                .push((real.shallow_clone(), fake.shallow_clone()));
+        }
+        if let Some(vgg) = vgg_ext.as_ref() {
+            let valid = cfg.experimental.valid_mask.then_some(valid);
+            let p = perceptual_loss(
+                vgg as &dyn fogvo_losses::FeatureExtractor,
+                fake,
+                real,
+                valid,
+            )?;
+            out.perceptual = Some(accumulate(out.perceptual, p));
+        }
+    }
+    Ok(out)
 }
 
 /// The generator forward of one batch (both halves as configured) and its Eq. 13 terms.
@@ -135,385 +390,114 @@ pub fn generator_pass(
     batch: &Batch,
     calls: &mut ModuleCalls,
 ) -> Result<GeneratorPass> {
-    let m = cfg.method;
     let size = batch.frames.size();
     if size.len() != 5 || size[2] != 3 || size[1] < 2 {
         bail!("batch.frames must be (B, L >= 2, 3, H, W), got {size:?}");
     }
     let (b, l, h, w) = (size[0], size[1], size[3], size[4]);
-    let n = l - 1;
-    let scales = cfg.model.scales as i64;
     let flat = batch.frames.reshape([b * l, 3, h, w]);
-
-    // Depth of every frame (D_pre for the forward half, D_cur for the backward half).
+    // One depth forward for every frame; the forward half's pose from the BiLSTM over the snippet.
     let depth_out = nets
         .generator
         .depth
         .forward_t(&flat, true)
         .context("depth network")?;
-    // Forward-half pose: the BiLSTM runs over the snippet's pairs.
     let pose_f = nets
         .generator
         .pose
         .forward_t(&batch.frames, true)
         .context("pose network (forward half)")?;
-    let p_f = pose_f.poses.reshape([b * n, 6]);
-    let t_f = se3::pose_vec_to_matrix(&p_f)?;
-
-    let pl = pixel(cfg);
-    let lw = &cfg.loss;
-    let grid = cfg.model.pyramid_grid.pyramid();
-    let mut photometric_f = Vec::new();
-    let mut mask_reg_f = Vec::new();
-    let mut smooth = Vec::new();
-    let mut grad_f = Vec::new();
-    let mut synth_pre: Vec<Tensor> = Vec::new(); // Î_pre per scale (B n, 3, H_s, W_s)
-    let mut valid_pre: Vec<Tensor> = Vec::new();
-    let mut pre_imgs: Vec<Tensor> = Vec::new();
-    let mut cur_imgs: Vec<Tensor> = Vec::new();
-    let mut k_scaled: Vec<Tensor> = Vec::new();
-    let mut native_frames: Vec<Tensor> = Vec::new(); // all frames (B L, 3, ..) at each head's size
-    let mut disp_at_loss: Vec<Tensor> = Vec::new(); // every frame's disparity at its loss size
-    // A pair's explainability mask at scale s, (B n, 1, H_s, W_s) at its loss size (both halves).
-    let loss_mask = |native: &Tensor, h_s: i64, w_s: i64| -> Result<Tensor> {
-        Ok(
-            at_loss_size(native, grid, lw.full_resolution_scales, h, w)?.reshape([
-                b * n,
-                1,
-                h_s,
-                w_s,
-            ]),
-        )
-    };
-    for s in 0..scales {
-        let disp_native = &depth_out.disparities[s as usize];
-        disp_at_loss.push(at_loss_size(
-            disp_native,
-            grid,
-            lw.full_resolution_scales,
-            h,
-            w,
-        )?);
-        let disp = &disp_at_loss[s as usize];
-        let (h_s, w_s) = (disp.size()[2], disp.size()[3]);
-        // The frames at the head's own size (smoothness, L_rec) and at the loss size (the warps):
-        // one downsampling when the two are the same (always, unless full_resolution_scales).
-        let (h_n, w_n) = (disp_native.size()[2], disp_native.size()[3]);
-        let native_imgs = grid.downsample(&flat, h_n, w_n)?;
-        let level = if (h_s, w_s) == (h_n, w_n) {
-            native_imgs.shallow_clone()
-        } else {
-            grid.downsample(&flat, h_s, w_s)?
-        };
-        let imgs = level.view([b, l, 3, h_s, w_s]);
-        let pre = imgs.narrow(1, 0, n).reshape([b * n, 3, h_s, w_s]);
-        let cur = imgs.narrow(1, 1, n).reshape([b * n, 3, h_s, w_s]);
-        let disp5 = disp.view([b, l, 1, h_s, w_s]);
-        let d_pre = warp_depth(&disp5.narrow(1, 0, n).reshape([b * n, 1, h_s, w_s]), lw)?;
-        let k_s = per_pair(&grid.intrinsics(&batch.k, h, w, h_s, w_s)?, n);
-        let rec = reconstruct(&cur, &d_pre, &t_f, &k_s)?;
-        let valid = lw.valid_mask.then_some(&rec.valid);
-        let mask = m
-            .explainability_mask
-            .then(|| loss_mask(&pose_f.masks[s as usize], h_s, w_s))
-            .transpose()?;
-        let view = SourceView {
-            warped: &rec.warped,
-            valid,
-            explainability: mask.as_ref(),
-        };
-        let terms = pl.terms(&pre, &[view])?;
-        photometric_f.push(terms.photometric);
-        mask_reg_f.push(terms.mask_reg);
-        // Eq. 6 on every frame's disparity at its own scale, weight 1/2^s.
-        let sm = edge_aware_smoothness(disp_native, &native_imgs, None)?;
-        smooth.push(sm * smoothness_scale_weight(s as u32));
-        if m.robust_losses {
-            grad_f.push(gradient_loss(&rec.warped, &pre, valid)?);
-        }
-        synth_pre.push(rec.warped);
-        valid_pre.push(rec.valid);
-        pre_imgs.push(pre);
-        cur_imgs.push(cur);
-        k_scaled.push(k_s);
-        native_frames.push(native_imgs);
+    let p_f = pose_f.poses.reshape([b * (l - 1), 6]);
+    let t_pairs = se3::pose_vec_to_matrix(&p_f)?.view([b, l - 1, 4, 4]);
+    let levels = levels::build(cfg, batch, &depth_out.disparities, &pose_f.masks)?;
+    let arr = Arrangement::new(cfg.recipe.target, l);
+    let fwd = forward_half(cfg, &arr, &levels, &t_pairs)?;
+    let mut diagnostics = BTreeMap::new();
+    diagnostics.insert(
+        "photometric_fwd".to_string(),
+        fwd.photometric.double_value(&[]),
+    );
+    if let Some(a) = fwd.auto_masked {
+        diagnostics.insert("auto_masked".to_string(), a);
     }
-    let mean = |v: &[Tensor]| Tensor::stack(v, 0).mean(Kind::Float);
-    let mut terms = Vec::new();
-    let mut photometric = mean(&photometric_f);
-    let mut mask_reg = mean(&mask_reg_f);
-    let mut gradient = if m.robust_losses {
-        Some(mean(&grad_f))
+    disparity_diagnostics(&depth_out.disparities, &mut diagnostics);
+    pose_diagnostics("fwd", &p_f, &mut diagnostics);
+    let fwd_target0 = levels[0].frames(arr.first, arr.count);
+    let mut judged = vec![(
+        fwd_target0.shallow_clone(),
+        fwd.warped[0][arr.synth].shallow_clone(),
+        fwd.valid[0][arr.synth].shallow_clone(),
+    )];
+    let mut terms = LossTerms {
+        photometric: Some(fwd.photometric.shallow_clone()),
+        mask_reg: cfg
+            .method
+            .explainability_mask
+            .then(|| fwd.mask_reg.shallow_clone()),
+        gradient: fwd.gradient.as_ref().map(|g| g.shallow_clone()),
+        ..LossTerms::default()
+    };
+    let mut synthesised_b = None;
+    if cfg.method.backward_half {
+        calls.backward_pose += 1;
+        calls.backward_warp += levels.len();
+        let bwd = backward_half(
+            cfg,
+            nets,
+            &arr,
+            &levels,
+            &fwd,
+            &pose_f.poses,
+            &mut diagnostics,
+        )?;
+        diagnostics.insert(
+            "photometric_bwd".to_string(),
+            bwd.half.photometric.double_value(&[]),
+        );
+        let add = |a: &Option<Tensor>, b: &Tensor| a.as_ref().map(|a| a + b);
+        terms.photometric = add(&terms.photometric, &bwd.half.photometric);
+        terms.mask_reg = add(&terms.mask_reg, &bwd.half.mask_reg);
+        if let (Some(g), Some(gb)) = (terms.gradient.as_ref(), bwd.half.gradient.as_ref()) {
+            terms.gradient = Some(g + gb);
+        }
+        synthesised_b = Some(
+            bwd.half.warped[0][0]
+                .detach()
+                .get(0)
+                .to_device(tch::Device::Cpu),
+        );
+        judged.push((
+            bwd.target0,
+            bwd.half.warped[0][0].shallow_clone(),
+            bwd.half.valid[0][0].shallow_clone(),
+        ));
+        terms.cycle = Some(bwd.cycle);
+    }
+    let j = judge(cfg, nets, &judged, calls)?;
+    terms.gan = j.gan;
+    terms.perceptual = j.perceptual;
+    terms.smoothness = Some(smoothness(cfg, &levels)?);
+    let multitask = if cfg.method.multitask_depth {
+        let mt = multitask_terms(cfg, nets, &flat, &depth_out, &levels)?;
+        terms.rec = Some(mt.rec.shallow_clone());
+        terms.aux = Some(mt.aux.shallow_clone());
+        Some(mt)
     } else {
         None
     };
-    let mut d_pairs = Vec::new();
-    let mut gan_fakes: Vec<Tensor> = Vec::new();
-    let mut perceptual: Option<Tensor> = None;
-    let vgg_ext = nets.vgg.as_ref().map(|(_, v)| VggExtractor(v));
-    let vgg = vgg_ext.as_ref();
-    if m.forward_gan {
-        let (_, disc) = nets
-            .disc
-            .as_ref()
-            .context("forward_gan needs the discriminator")?;
-        calls.discriminator += 1;
-        gan_fakes.push(disc.forward_t(&synth_pre[0], true)?);
-        d_pairs.push((pre_imgs[0].shallow_clone(), synth_pre[0].shallow_clone()));
-    }
-    if let Some(vgg) = vgg {
-        perceptual = Some(perceptual_loss(
-            vgg as &dyn fogvo_losses::FeatureExtractor,
-            &synth_pre[0],
-            &pre_imgs[0],
-            lw.valid_mask.then_some(&valid_pre[0]),
-        )?);
-    }
-    let mut synth_cur0 = None;
-    let mut diagnostics = BTreeMap::new();
-    diagnostics.insert("photometric_fwd".to_string(), photometric.double_value(&[]));
-    // Collapse watch: the mean scale-0 disparity and the share of saturated sigmoid outputs
-    // (a depth net stuck at MIN_DEPTH or MAX_DEPTH everywhere has stopped learning).
-    let d0 = depth_out.disparities[0].detach();
-    diagnostics.insert(
-        "disp_mean".to_string(),
-        d0.mean(Kind::Float).double_value(&[]),
-    );
-    diagnostics.insert("disp_saturated".to_string(), saturated_share(&d0));
-    // A depth net can also give one constant disparity at scale 0 (spatial std 0) while its coarser
-    // heads saturate: the 128x416 runs of docs/RESULTS.md did both with `disp_saturated` = 0.
-    diagnostics.insert(
-        "disp_std".to_string(),
-        d0.flatten(1, -1)
-            .std_dim(Some(&[1i64][..]), true, false)
-            .mean(Kind::Float)
-            .double_value(&[]),
-    );
-    // The coarse heads (scales 1-3): each one's mean, and their mean saturated share.
-    let mut coarse = Vec::new();
-    for (s, d) in depth_out.disparities.iter().enumerate().skip(1) {
-        let d = d.detach();
-        diagnostics.insert(
-            format!("disp_mean_s{s}"),
-            d.mean(Kind::Float).double_value(&[]),
-        );
-        coarse.push(saturated_share(&d));
-    }
-    if !coarse.is_empty() {
-        diagnostics.insert(
-            "disp_saturated_coarse".to_string(),
-            coarse.iter().sum::<f64>() / coarse.len() as f64,
-        );
-    }
-    // Scale watch: depth and translation are only fixed up to a common factor, so a depth net
-    // pinned at a bound usually shows as a translation that shrinks or grows with it.
-    let (rot_f, trans_f) = pose_norms(&p_f.detach());
-    diagnostics.insert("pose_rot_fwd".to_string(), rot_f);
-    diagnostics.insert("pose_trans_fwd".to_string(), trans_f);
-
-    if m.backward_half {
-        // Backward half: pose from (Î_pre, I_cur), each pair as its own two-frame snippet.
-        // Î_pre enters the backward half as data (detached) unless configured otherwise.
-        let input: Vec<Tensor> = synth_pre
-            .iter()
-            .map(|t| {
-                if m.detach_backward_input {
-                    t.detach()
-                } else {
-                    t.shallow_clone()
-                }
-            })
-            .collect();
-        let pairs = Tensor::stack(&[&input[0], &cur_imgs[0]], 1); // (B n, 2, 3, H, W)
-        calls.backward_pose += 1;
-        let pose_b = nets
-            .generator
-            .pose
-            .forward_t(&pairs, true)
-            .context("pose network (backward half)")?;
-        let p_b = pose_b.poses.reshape([b * n, 6]);
-        let (rot_b, trans_b) = pose_norms(&p_b.detach());
-        diagnostics.insert("pose_rot_bwd".to_string(), rot_b);
-        diagnostics.insert("pose_trans_bwd".to_string(), trans_b);
-        let t_b_inv = se3::invert(&se3::pose_vec_to_matrix(&p_b)?)?;
-        let mut photometric_b = Vec::new();
-        let mut mask_reg_b = Vec::new();
-        let mut grad_b = Vec::new();
-        for s in 0..scales as usize {
-            let disp = &disp_at_loss[s];
-            let (h_s, w_s) = (disp.size()[2], disp.size()[3]);
-            let disp5 = disp.view([b, l, 1, h_s, w_s]);
-            let d_cur = warp_depth(&disp5.narrow(1, 1, n).reshape([b * n, 1, h_s, w_s]), lw)?;
-            let d_cur = if m.backward_depth_grad {
-                d_cur
-            } else {
-                d_cur.detach()
-            };
-            calls.backward_warp += 1;
-            let rec = reconstruct(&input[s], &d_cur, &t_b_inv, &k_scaled[s])?;
-            let valid = lw.valid_mask.then_some(&rec.valid);
-            let mask = m
-                .explainability_mask
-                .then(|| loss_mask(&pose_b.masks[s], h_s, w_s))
-                .transpose()?;
-            let view = SourceView {
-                warped: &rec.warped,
-                valid,
-                explainability: mask.as_ref(),
-            };
-            let t = pl.terms(&cur_imgs[s], &[view])?;
-            photometric_b.push(t.photometric);
-            mask_reg_b.push(t.mask_reg);
-            if m.robust_losses {
-                grad_b.push(gradient_loss(&rec.warped, &cur_imgs[s], valid)?);
-            }
-            if s == 0 {
-                if let Some(vgg) = vgg {
-                    let per_b = perceptual_loss(
-                        vgg as &dyn fogvo_losses::FeatureExtractor,
-                        &rec.warped,
-                        &cur_imgs[0],
-                        valid,
-                    )?;
-                    perceptual = Some(accumulate(perceptual, per_b));
-                }
-                synth_cur0 = Some(rec.warped);
-            }
-        }
-        let pb = mean(&photometric_b);
-        diagnostics.insert("photometric_bwd".to_string(), pb.double_value(&[]));
-        photometric += pb;
-        mask_reg += mean(&mask_reg_b);
-        if let Some(g) = gradient {
-            gradient = Some(g + mean(&grad_b));
-        }
-        let synth_cur = synth_cur0
-            .as_ref()
-            .context("backward half produced no scale-0 image")?;
-        let (_, disc) = nets
-            .disc
-            .as_ref()
-            .context("backward half needs the discriminator")?;
-        calls.discriminator += 1;
-        gan_fakes.push(disc.forward_t(synth_cur, true)?);
-        d_pairs.push((cur_imgs[0].shallow_clone(), synth_cur.shallow_clone()));
-        terms.push(Term {
-            name: "cycle",
-            weight: lw.cycle,
-            value: pose_cycle_loss(&p_f, &p_b)?,
-        });
-    }
-    // Eq. 5 total = photometric + lambda_reg * L_reg; the reg is logged separately.
-    terms.push(Term {
-        name: "photometric",
-        weight: lw.photometric,
-        value: photometric,
-    });
-    if m.explainability_mask {
-        terms.push(Term {
-            name: "mask_reg",
-            weight: lw.photometric * lw.mask_reg,
-            value: mask_reg,
-        });
-    }
-    terms.push(Term {
-        name: "smoothness",
-        weight: lw.smoothness,
-        value: mean(&smooth),
-    });
-    if !gan_fakes.is_empty() {
-        let refs: Vec<&Tensor> = gan_fakes.iter().collect();
-        let mut g = lsgan_generator_loss(refs[0])?;
-        for f in &refs[1..] {
-            g += lsgan_generator_loss(f)?;
-        }
-        terms.push(Term {
-            name: "gan",
-            weight: lw.gan,
-            value: g,
-        });
-    }
-    if let Some(g) = gradient {
-        terms.push(Term {
-            name: "gradient",
-            weight: lw.gradient,
-            value: g,
-        });
-    }
-    if let Some(p) = perceptual {
-        terms.push(Term {
-            name: "perceptual",
-            weight: lw.perceptual,
-            value: p,
-        });
-    }
-    let mut transmission0 = None;
-    let mut clear0 = None;
-    if m.multitask_depth {
-        let trans = depth_out
-            .transmissions
-            .as_ref()
-            .context("multi-task depth gave no transmission")?;
-        let (_, clear_net) = nets
-            .clear
-            .as_ref()
-            .context("multi-task depth needs the clear-image net")?;
-        let j = clear_net
-            .forward_t(&flat, true)
-            .context("clear-image network")?;
-        let (airlight, t_tra) = tch::no_grad(|| -> Result<(Tensor, Tensor)> {
-            let a = estimate_airlight(&flat, AirlightMethod::Median, cfg.haze.dark_patch)?
-                .clamp_min(1e-3);
-            let params = TraditionalTransmission {
-                omega: cfg.haze.omega as f32,
-                patch: cfg.haze.dark_patch,
-                refine: Some(GuidedFilter {
-                    radius: cfg.haze.guided_radius,
-                    eps: cfg.haze.guided_eps as f32,
-                }),
-            };
-            let t = traditional_transmission(&flat, &a, &params)?;
-            Ok((a, t))
-        })?;
-        // Eq. 3 and Eq. 4 at every scale (hazy image and t_tra downsampled on the grid), averaged.
-        let mut rec = Vec::new();
-        let mut aux = Vec::new();
-        for s in 0..scales as usize {
-            // The transmission heads share the depth heads' sizes (one encoder, the same decoder).
-            let (h_s, w_s) = (trans[s].size()[2], trans[s].size()[3]);
-            let hazy = &native_frames[s];
-            rec.push(reconstruction_loss(&j[s], &trans[s], &airlight, hazy)?);
-            aux.push(auxiliary_loss(
-                &trans[s],
-                &grid.downsample(&t_tra, h_s, w_s)?,
-            )?);
-        }
-        terms.push(Term {
-            name: "rec",
-            weight: lw.rec,
-            value: mean(&rec),
-        });
-        terms.push(Term {
-            name: "aux",
-            weight: lw.aux,
-            value: mean(&aux),
-        });
-        transmission0 = Some(trans[0].get(0).detach().to_device(tch::Device::Cpu));
-        clear0 = Some(j[0].get(0).detach().to_device(tch::Device::Cpu));
-    }
-    let cpu = |t: &Tensor| t.detach().to_device(tch::Device::Cpu);
+    let cpu = |t: &Tensor| t.detach().get(0).to_device(tch::Device::Cpu);
     let sample = Sample {
-        target: cpu(&pre_imgs[0].get(0)),
-        synthesised: cpu(&synth_pre[0].get(0)),
-        synthesised_b: synth_cur0.as_ref().map(|t| cpu(&t.get(0))),
-        disparity: cpu(&depth_out.disparities[0].get(0)),
-        transmission: transmission0,
-        clear: clear0,
+        target: cpu(&fwd_target0),
+        synthesised: cpu(&fwd.warped[0][arr.synth]),
+        synthesised_b,
+        disparity: cpu(&levels[0].disp_native.narrow(0, arr.first, 1)),
+        transmission: multitask.as_ref().map(|m| m.transmission.shallow_clone()),
+        clear: multitask.as_ref().map(|m| m.clear.shallow_clone()),
     };
     Ok(GeneratorPass {
         terms,
         diagnostics,
-        d_pairs,
+        d_pairs: j.d_pairs,
         sample,
     })
 }
@@ -550,18 +534,16 @@ pub fn train_step(
     };
     let pass = generator_pass(cfg, nets, batch, calls)?;
     let mut values = pass.diagnostics.clone();
-    let mut total: Option<Tensor> = None;
-    for t in &pass.terms {
-        let v = t.value.double_value(&[]);
-        check_finite(t.name, v, step)?;
-        values.insert(t.name.to_string(), v);
-        let weighted = &t.value * t.weight;
-        total = Some(accumulate(total, weighted));
+    let eq13 = total_loss(&cfg.weights(), &pass.terms).context("Eq. 13")?;
+    // Each term first, so that a non-finite step names the term that caused it.
+    let mut read = eq13.values().context("Eq. 13")?;
+    read.rotate_left(1);
+    for (name, v) in read {
+        let name = if name == "total" { "g_total" } else { name };
+        check_finite(name, v, step)?;
+        values.insert(name.to_string(), v);
     }
-    let total = total.context("no loss term is enabled")?;
-    let g_total = total.double_value(&[]);
-    check_finite("g_total", g_total, step)?;
-    values.insert("g_total".to_string(), g_total);
+    let total = eq13.total;
     adam_g.zero_grad();
     total.backward();
     let gn = adam_g.grad_norm();
@@ -610,51 +592,4 @@ fn accumulate(acc: Option<Tensor>, t: Tensor) -> Tensor {
         Some(acc) => acc + t,
         None => t,
     }
-}
-
-/// A per-scale map (N, C, H_s, W_s) at the size its loss is computed at: upsampled to the input's
-/// `h x w` on the pyramid's grid when `full_resolution` (monodepth2), else as it is (SfMLearner's
-/// pyramid).
-fn at_loss_size(
-    x: &Tensor,
-    grid: PyramidGrid,
-    full_resolution: bool,
-    h: i64,
-    w: i64,
-) -> Result<Tensor> {
-    Ok(if full_resolution {
-        grid.upsample(x, h, w)?
-    } else {
-        x.shallow_clone()
-    })
-}
-
-/// Share of sigmoid outputs in `d` that are saturated: above 0.999 or below 0.001.
-fn saturated_share(d: &Tensor) -> f64 {
-    d.gt(0.999)
-        .logical_or(&d.lt(0.001))
-        .to_kind(Kind::Float)
-        .mean(Kind::Float)
-        .double_value(&[])
-}
-
-/// Mean Euclidean norms of the rotation (axis-angle, rad) and translation parts of poses (N, 6).
-fn pose_norms(p: &Tensor) -> (f64, f64) {
-    let norm = |t: Tensor| {
-        t.norm_scalaropt_dim(2, [1i64], false)
-            .mean(Kind::Float)
-            .double_value(&[])
-    };
-    (norm(p.narrow(1, 0, 3)), norm(p.narrow(1, 3, 3)))
-}
-
-/// The depth the warps use from sigmoid disparities `disp` (N, 1, H, W): DESIGN.md's bounded map, or
-/// with `[loss] normalised_mean_depth > 0` the mean-normalised one (docs/METHOD.md, item 13).
-fn warp_depth(disp: &Tensor, lw: &LossConfig) -> Result<Tensor> {
-    let c = lw.normalised_mean_depth;
-    Ok(if c > 0.0 {
-        mean_normalised_depth(disp, MIN_DEPTH, MAX_DEPTH, c, lw.normalise_over.into())?
-    } else {
-        disp_to_depth(disp, MIN_DEPTH, MAX_DEPTH)?
-    })
 }

@@ -6,9 +6,14 @@
 pub mod adam;
 pub mod checkpoint;
 pub mod config;
+pub mod curve;
 pub mod cycle;
 pub mod data;
+pub mod extras;
+pub mod half;
+pub mod levels;
 pub mod model;
+pub mod recipe;
 pub mod rundir;
 
 use std::path::{Path, PathBuf};
@@ -43,9 +48,6 @@ pub const CURVE_TERMS: [&str; 12] = [
     "rec",
     "aux",
 ];
-
-/// Message prefix of a run stopped by a non-finite loss.
-pub const NON_FINITE: &str = "non-finite loss";
 
 /// A run's networks and optimisers, stepped batch by batch.
 pub struct Trainer {
@@ -269,6 +271,101 @@ pub fn resolve_config(args: &TrainArgs) -> Result<TrainConfig> {
     Ok(cfg)
 }
 
+/// The learning curve of a run, when `[run] eval_every > 0`.
+struct Curve {
+    data: curve::CurveData,
+    every: u64,
+}
+
+impl Curve {
+    /// Loads the subset and logs the baselines once (a resumed run logs them again; the plot takes
+    /// the last).
+    fn start(cfg: &TrainConfig, root: &Path, log: &mut JsonlLog) -> Result<Option<Self>> {
+        if cfg.run.eval_every == 0 {
+            return Ok(None);
+        }
+        let data = curve::CurveData::load(cfg, root)?;
+        log.write(&curve::baselines_entry(&data.baselines(cfg, root)?))?;
+        Ok(Some(Self {
+            data,
+            every: cfg.run.eval_every,
+        }))
+    }
+
+    fn maybe_measure(&self, trainer: &Trainer, log: &mut JsonlLog, last: bool) -> Result<()> {
+        let step = trainer.step;
+        if step % self.every != 0 && !last {
+            return Ok(());
+        }
+        let t = Instant::now();
+        let p = self.data.score(&trainer.cfg, &trainer.nets.generator)?;
+        log.write(&curve::point_entry(step, &p, t.elapsed().as_secs_f64()))
+    }
+}
+
+/// Refuses `--resume` into a run folder whose config trained something else.
+fn check_resumable(rd: &RunDir, cfg: &TrainConfig) -> Result<()> {
+    if !rd.config().is_file() {
+        return Ok(());
+    }
+    let previous = TrainConfig::load(&rd.config())?;
+    if previous.method != cfg.method
+        || previous.model != cfg.model
+        || previous.loss != cfg.loss
+        || previous.recipe != cfg.recipe
+        || previous.experimental != cfg.experimental
+    {
+        anyhow::bail!(
+            "--resume: {} was trained with a different method/model/loss/recipe config",
+            rd.config().display()
+        );
+    }
+    Ok(())
+}
+
+/// The progress bar of a run (hidden with `--quiet`).
+fn progress_bar(cfg: &TrainConfig, start: u64, quiet: bool) -> ProgressBar {
+    let bar = ProgressBar::new(cfg.run.steps);
+    if quiet {
+        bar.set_draw_target(ProgressDrawTarget::hidden());
+    }
+    bar.set_style(
+        ProgressStyle::with_template("{prefix} [{elapsed_precise}] {bar:30} {pos}/{len} {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    bar.set_prefix(cfg.run.name.clone());
+    bar.set_position(start);
+    bar
+}
+
+/// Logs a step's losses (every `log_every` steps and at the end) and shows them on the bar.
+fn log_step(
+    cfg: &TrainConfig,
+    log: &mut JsonlLog,
+    bar: &ProgressBar,
+    quiet: bool,
+    (done, last): (u64, &StepLosses),
+    (fps, elapsed): (f64, f64),
+) -> Result<()> {
+    log.write(
+        &json!({"step": done, "losses": last.values, "frames_per_s": fps, "elapsed_s": elapsed}),
+    )?;
+    let msg: Vec<String> = BAR_TERMS
+        .iter()
+        .filter_map(|k| last.values.get(*k).map(|v| format!("{k} {v:.4}")))
+        .collect();
+    bar.set_message(format!("{fps:.1} frames/s {}", msg.join(" ")));
+    if quiet {
+        eprintln!(
+            "[{}] step {done}/{} {fps:.1} frames/s {}",
+            cfg.run.name,
+            cfg.run.steps,
+            msg.join(" ")
+        );
+    }
+    Ok(())
+}
+
 /// Runs `repro train`.
 pub fn run(args: &TrainArgs) -> Result<TrainSummary> {
     let mut cfg = resolve_config(args)?;
@@ -289,18 +386,10 @@ pub fn run(args: &TrainArgs) -> Result<TrainSummary> {
         cfg.run.steps = (e * dataset.steps_per_epoch()).max(1);
     }
     let rd = RunDir::create(&out)?;
-    if args.resume && rd.config().is_file() {
-        let previous = TrainConfig::load(&rd.config())?;
-        if previous.method != cfg.method || previous.model != cfg.model || previous.loss != cfg.loss
-        {
-            anyhow::bail!(
-                "--resume: {} was trained with a different method/model/loss config",
-                rd.config().display()
-            );
-        }
+    if args.resume {
+        check_resumable(&rd, &cfg)?;
     }
     write_atomic(&rd.config(), cfg.to_toml_string()?.as_bytes())?;
-
     let mut trainer = Trainer::new(&cfg, device, args.weights.as_deref())?;
     let resumed = if args.resume {
         trainer.resume(&rd.checkpoints())?
@@ -331,19 +420,56 @@ pub fn run(args: &TrainArgs) -> Result<TrainSummary> {
             cfg.run.steps
         );
     }
-
-    let frames_per_step = (cfg.data.batch_size * cfg.data.snippet_length) as f64;
-    let bar = ProgressBar::new(cfg.run.steps);
-    if args.quiet {
-        bar.set_draw_target(ProgressDrawTarget::hidden());
+    let curve = Curve::start(&cfg, &root, &mut log)?;
+    let loader = data::Prefetcher::start(dataset, start, cfg.run.steps);
+    let (last, seconds) = train_loop(
+        &cfg,
+        &mut trainer,
+        loader,
+        &rd,
+        &mut log,
+        curve.as_ref(),
+        args.quiet,
+    )?;
+    let ran = trainer.step - start;
+    log.write(&json!({"event": "end", "step": trainer.step, "seconds": seconds}))?;
+    let entries = rundir::read_jsonl(&rd.log())?;
+    let title = format!("{}: training losses", cfg.run.name);
+    if let Err(e) = crate::plots::training_curves(
+        &rd.plots().join("training_curves"),
+        &title,
+        &entries,
+        &CURVE_TERMS,
+    ) {
+        eprintln!("repro train: no training-curve plot: {e:#}");
     }
-    bar.set_style(
-        ProgressStyle::with_template("{prefix} [{elapsed_precise}] {bar:30} {pos}/{len} {msg}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
-    bar.set_prefix(cfg.run.name.clone());
-    bar.set_position(start);
-    let mut loader = data::Prefetcher::start(dataset, start, cfg.run.steps);
+    if let Err(e) = curve::plot(&rd.plots(), &cfg.run.name, &entries) {
+        eprintln!("repro train: no learning-curve plot: {e:#}");
+    }
+    let frames_per_step = (cfg.data.batch_size * cfg.data.snippet_length) as f64;
+    Ok(TrainSummary {
+        run_dir: out,
+        steps: trainer.step,
+        seconds,
+        frames_per_second: frames_per_step * ran as f64 / seconds.max(1e-9),
+        last_losses: last.values,
+        init: trainer.nets.init.clone(),
+    })
+}
+
+/// Steps `trainer` to `run.steps`: logs, samples, checkpoints, the learning curve. Returns the last
+/// step's losses and the wall time. A non-finite step saves the last finite state, then stops.
+fn train_loop(
+    cfg: &TrainConfig,
+    trainer: &mut Trainer,
+    mut loader: data::Prefetcher,
+    rd: &RunDir,
+    log: &mut JsonlLog,
+    curve: Option<&Curve>,
+    quiet: bool,
+) -> Result<(StepLosses, f64)> {
+    let frames_per_step = (cfg.data.batch_size * cfg.data.snippet_length) as f64;
+    let bar = progress_bar(cfg, trainer.step, quiet);
     let t0 = Instant::now();
     let mut last = StepLosses {
         values: Default::default(),
@@ -354,7 +480,7 @@ pub fn run(args: &TrainArgs) -> Result<TrainSummary> {
         let batch = loader.next(step)?;
         let (losses, sample) = match trainer.train_step(&batch) {
             Ok(v) => v,
-            Err(e) if format!("{e:#}").contains(NON_FINITE) => {
+            Err(e) if e.downcast_ref::<cycle::NonFinite>().is_some() => {
                 // Parameters were not updated: save the last finite state, then stop.
                 let dir = trainer.save(&rd.checkpoints(), &last)?;
                 log.write(
@@ -371,57 +497,27 @@ pub fn run(args: &TrainArgs) -> Result<TrainSummary> {
         };
         last = losses;
         let done = trainer.step;
+        let end = done == cfg.run.steps;
         window.1 += 1;
         let fps = frames_per_step * window.1 as f64 / window.0.elapsed().as_secs_f64().max(1e-9);
-        if done % cfg.run.log_every == 0 || done == cfg.run.steps {
-            log.write(
-                &json!({"step": done, "losses": last.values, "frames_per_s": fps,
-                "elapsed_s": t0.elapsed().as_secs_f64()}),
-            )?;
-            let msg: Vec<String> = BAR_TERMS
-                .iter()
-                .filter_map(|k| last.values.get(*k).map(|v| format!("{k} {v:.4}")))
-                .collect();
-            bar.set_message(format!("{fps:.1} frames/s {}", msg.join(" ")));
-            if args.quiet {
-                eprintln!(
-                    "[{}] step {done}/{} {fps:.1} frames/s {}",
-                    cfg.run.name,
-                    cfg.run.steps,
-                    msg.join(" ")
-                );
-            }
+        if done % cfg.run.log_every == 0 || end {
+            let timing = (fps, t0.elapsed().as_secs_f64());
+            log_step(cfg, log, &bar, quiet, (done, &last), timing)?;
             window = (Instant::now(), 0);
         }
         if cfg.run.sample_every > 0 && done % cfg.run.sample_every == 0 {
             save_sample(&rd.samples(), done, &sample)?;
         }
-        if done % cfg.run.checkpoint_every == 0 || done == cfg.run.steps {
+        if done % cfg.run.checkpoint_every == 0 || end {
             trainer.save(&rd.checkpoints(), &last)?;
+        }
+        if let Some(c) = curve {
+            c.maybe_measure(trainer, log, end)?;
         }
         bar.set_position(done);
     }
     bar.finish();
-    let seconds = t0.elapsed().as_secs_f64();
-    let ran = trainer.step - start;
-    log.write(&json!({"event": "end", "step": trainer.step, "seconds": seconds}))?;
-    let entries = rundir::read_jsonl(&rd.log())?;
-    if let Err(e) = crate::plots::training_curves(
-        &rd.plots().join("training_curves"),
-        &format!("{}: training losses", cfg.run.name),
-        &entries,
-        &CURVE_TERMS,
-    ) {
-        eprintln!("repro train: no training-curve plot: {e:#}");
-    }
-    Ok(TrainSummary {
-        run_dir: out,
-        steps: trainer.step,
-        seconds,
-        frames_per_second: frames_per_step * ran as f64 / seconds.max(1e-9),
-        last_losses: last.values,
-        init: trainer.nets.init.clone(),
-    })
+    Ok((last, t0.elapsed().as_secs_f64()))
 }
 
 #[cfg(test)]

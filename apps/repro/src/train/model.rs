@@ -134,11 +134,15 @@ pub fn pose_config(cfg: &TrainConfig) -> Result<PoseNetConfig> {
         feature_dim: m.pose_feature,
         dropout: m.dropout,
         lstm_hidden: m.lstm_hidden,
-        lstm_layers: m.lstm_layers,
+        lstm_layers: if cfg.method.pose_lstm {
+            m.lstm_layers
+        } else {
+            0
+        },
         predict_masks: cfg.method.explainability_mask,
         mask_decoder: dec,
         pose_scale: m.pose_scale,
-        initial_pose: m.initial_pose()?,
+        initial_pose: cfg.recipe.initial_pose()?,
     })
 }
 

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use tch::{Device, Tensor};
 
-use super::config::{Grid, NormaliseOver, TrainConfig};
+use super::config::{Grid, TrainConfig};
 use super::cycle::Batch;
 use super::data::SnippetDataset;
 use super::{TrainArgs, Trainer};
@@ -369,41 +369,56 @@ fn eval_of_a_few_step_checkpoint_writes_well_formed_files_and_metrics() {
 /// Sets one option of a config.
 type SetOption = fn(&mut TrainConfig);
 
-/// Options of `[loss]` that change the warp: each must change the forward photometric loss of one
-/// step (same nets, same batch) and keep every term finite.
+/// Options of `[recipe]` and `[model]` that change the view synthesis: each must change the loss it
+/// acts on in one step (same nets, same batch) and keep every term finite.
 #[test]
-fn warp_options_change_the_photometric_loss_and_stay_finite() {
+fn recipe_options_change_their_loss_and_stay_finite() {
+    use super::recipe::{BatchNormMode, DepthUnit, Target};
     let _g = rng_lock();
     let dir = tempfile::tempdir().unwrap();
     let root = world(dir.path());
-    let options: [(&str, SetOption); 5] = [
-        ("configs' defaults", |c| {
+    let options: [(&str, &str, SetOption); 9] = [
+        ("configs' defaults", "photometric_fwd", |c| {
             assert!(
-                c.loss.normalised_mean_depth > 0.0
-                    && c.loss.normalise_over == NormaliseOver::Image
+                c.recipe.depth_unit == DepthUnit::Image
+                    && c.recipe.target == Target::Pair
                     && c.model.pyramid_grid == Grid::Stride
             )
         }),
         // Only the coarse scales' losses differ (scale 0 is full size either way).
-        ("full_resolution_scales", |c| {
-            c.loss.full_resolution_scales = true
+        ("full_resolution_scales", "photometric_fwd", |c| {
+            c.recipe.full_resolution_scales = true
         }),
-        // The configs use the mean-normalised depth; 0 is DESIGN.md's bounded depth.
-        ("normalised_mean_depth = 0", |c| {
-            c.loss.normalised_mean_depth = 0.0
+        // The configs use the mean-normalised depth; bounded is DESIGN.md's.
+        ("depth_unit = bounded", "photometric_fwd", |c| {
+            c.recipe.depth_unit = DepthUnit::Bounded
         }),
-        ("normalise_over = batch", |c| {
-            c.loss.normalise_over = NormaliseOver::Batch
+        ("depth_unit = batch", "photometric_fwd", |c| {
+            c.recipe.depth_unit = DepthUnit::Batch
+        }),
+        ("depth_unit = snippet", "photometric_fwd", |c| {
+            c.recipe.depth_unit = DepthUnit::Snippet
         }),
         // Other decoders (the same weights) and other coarse images and intrinsics.
-        ("pyramid_grid = centre", |c| {
+        ("pyramid_grid = centre", "photometric_fwd", |c| {
             c.model.pyramid_grid = Grid::Centre
         }),
+        ("target = centre", "photometric_fwd", |c| {
+            c.recipe.target = Target::Centre
+        }),
+        ("auto_mask", "photometric_fwd", |c| {
+            c.recipe.auto_mask = true
+        }),
+        // Eval-mode batch norm changes only the backward half's pose pass.
+        ("backward_pose_bn = eval", "photometric_bwd", |c| {
+            c.recipe.backward_pose_bn = BatchNormMode::Eval
+        }),
     ];
-    let mut photometric = Vec::new();
-    for (name, set) in options {
+    let mut results = Vec::new();
+    for (name, key, set) in options {
         let mut cfg = tiny("complete");
         set(&mut cfg);
+        cfg.validate().unwrap();
         let mut t = Trainer::new(&cfg, Device::Cpu, None).unwrap();
         let batch = world_batch(&root, &cfg, 0);
         let (losses, _) = t.train_step(&batch).unwrap();
@@ -415,18 +430,26 @@ fn warp_options_change_the_photometric_loss_and_stay_finite() {
             "pose_rot_fwd",
             "pose_trans_bwd",
             "disp_mean_s3",
+            "cycle",
         ] {
             assert!(
                 losses.values[k].is_finite() && losses.values[k] >= 0.0,
                 "{name}: {k}"
             );
         }
-        photometric.push((name, losses.values["photometric_fwd"]));
+        if name == "auto_mask" {
+            let a = losses.values["auto_masked"];
+            assert!(a > 0.0 && a < 1.0, "auto_masked {a}");
+        }
+        results.push((name, key, losses.values.clone()));
     }
-    for (name, v) in &photometric[1..] {
+    let base = &results[0].2;
+    for (name, key, v) in &results[1..] {
         assert!(
-            (v - photometric[0].1).abs() > 1e-6,
-            "{name} changed nothing: {photometric:?}"
+            (v[*key] - base[*key]).abs() > 1e-6,
+            "{name} changed nothing in {key}: {} vs {}",
+            v[*key],
+            base[*key]
         );
     }
 }

@@ -18,6 +18,7 @@ fn all_losses(device: Device) -> Vec<f64> {
         warped: &p,
         valid: Some(&v),
         explainability: Some(&e),
+        identity: None,
     };
     let min = PixelLoss {
         reduction: SourceReduction::Min,

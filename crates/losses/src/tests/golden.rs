@@ -87,11 +87,13 @@ fn every_loss_matches_the_pytorch_goldens() {
             warped: &p,
             valid: Some(&v),
             explainability: Some(&e),
+            identity: None,
         },
         SourceView {
             warped: &p2,
             valid: Some(&v2),
             explainability: Some(&e2),
+            identity: None,
         },
     ];
     let mean = PixelLoss::default().terms(&t, &views).unwrap();

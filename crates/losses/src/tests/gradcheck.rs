@@ -81,6 +81,7 @@ fn pixel_loss_gradient_matches_finite_differences() {
                 warped: p,
                 valid: None,
                 explainability: Some(&e),
+                identity: None,
             };
             pixel_loss(
                 &t,

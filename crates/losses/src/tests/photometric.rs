@@ -21,6 +21,7 @@ fn photometric_loss_with_alpha_zero_is_the_l1() {
         warped: &p,
         valid: None,
         explainability: Some(&ones),
+        identity: None,
     };
     let l = pixel_loss(&t, &[v], 0.0, MASK_REG_WEIGHT, SourceReduction::Min).unwrap();
     assert!((val(&l) - l1).abs() < 1e-12);
@@ -50,6 +51,7 @@ fn explainability_mask_weights_and_regulariser() {
         warped: &p,
         valid: None,
         explainability: Some(&half),
+        identity: None,
     };
     let terms = PixelLoss::default().terms(&t, &[view]).unwrap();
     let plain = val(&photometric_loss(&p, &t, None, PHOTOMETRIC_ALPHA).unwrap());
@@ -77,6 +79,7 @@ fn per_pixel_minimum_picks_the_better_view_and_skips_unseen_pixels() {
             warped: &good,
             valid: Some(&left),
             explainability: None,
+            identity: None,
         },
         SourceView::new(&bad),
     ];
@@ -104,6 +107,7 @@ fn all_zero_validity_gives_zero_loss_and_zero_gradient() {
             warped: &p,
             valid: Some(&zero),
             explainability: None,
+            identity: None,
         };
         let l = pixel_loss(&t, &[v], PHOTOMETRIC_ALPHA, MASK_REG_WEIGHT, reduction).unwrap();
         assert_eq!(val(&l), 0.0, "{reduction:?}");
@@ -114,6 +118,7 @@ fn all_zero_validity_gives_zero_loss_and_zero_gradient() {
             warped: &p,
             valid: Some(&zero),
             explainability: Some(&e),
+            identity: None,
         };
         let terms = PixelLoss {
             reduction,
@@ -141,6 +146,7 @@ fn nan_in_a_reconstruction_outside_the_valid_pixels_does_not_reach_the_value() {
             warped: &p,
             valid: Some(&zero),
             explainability: None,
+            identity: None,
         };
         let l = pixel_loss(&t, &[v], PHOTOMETRIC_ALPHA, MASK_REG_WEIGHT, reduction).unwrap();
         assert_eq!(val(&l), 0.0, "{reduction:?}");
@@ -165,6 +171,7 @@ fn pixel_loss_rejects_bad_arguments() {
         warped: &t,
         valid: None,
         explainability: Some(&e),
+        identity: None,
     };
     assert!(matches!(
         l.forward(&t, &[v]),
@@ -177,6 +184,7 @@ fn pixel_loss_rejects_bad_arguments() {
         warped: &t,
         valid: Some(&e),
         explainability: None,
+        identity: None,
     };
     assert!(matches!(
         l.forward(&t, &[v]),
@@ -220,4 +228,109 @@ proptest! {
             last = l;
         }
     }
+}
+
+fn auto(reduction: SourceReduction) -> PixelLoss {
+    PixelLoss {
+        alpha: PHOTOMETRIC_ALPHA,
+        mask_reg_weight: 0.0,
+        reduction,
+        auto_mask: true,
+    }
+}
+
+#[test]
+fn auto_mask_keeps_a_perfect_reconstruction_and_removes_a_static_source() {
+    let t = pseudo(&[2, 3, 6, 7], 11, Kind::Double);
+    let other = pseudo(&[2, 3, 6, 7], 12, Kind::Double);
+    for reduction in [SourceReduction::Mean, SourceReduction::Min] {
+        // The warp reproduces the target from a different source: nothing is masked, loss 0.
+        let v = SourceView {
+            identity: Some(&other),
+            ..SourceView::new(&t)
+        };
+        let terms = auto(reduction).terms(&t, &[v]).unwrap();
+        assert!(val(&terms.photometric).abs() < 1e-12, "{reduction:?}");
+        assert_eq!(val(terms.auto_masked.as_ref().unwrap()), 0.0);
+        // The source already equals the target (a static camera): every pixel whose reconstruction
+        // error exceeds the tie is auto-masked, and the loss is the tie there.
+        let v = SourceView {
+            identity: Some(&t),
+            ..SourceView::new(&other)
+        };
+        let terms = auto(reduction).terms(&t, &[v]).unwrap();
+        let e = photometric_error_map(&other, &t, PHOTOMETRIC_ALPHA).unwrap();
+        let share = val(&e.gt(AUTO_MASK_TIE).to_kind(Kind::Double).mean(Kind::Double));
+        assert!(share > 0.9);
+        assert!((val(terms.auto_masked.as_ref().unwrap()) - share).abs() < 1e-12);
+        let want = val(&e.clamp_max(AUTO_MASK_TIE).mean(Kind::Double));
+        assert!((val(&terms.photometric) - want).abs() < 1e-12);
+    }
+}
+
+#[test]
+fn auto_masked_pixels_carry_no_gradient() {
+    let t = pseudo(&[1, 3, 8, 8], 13, Kind::Double);
+    let w = pseudo(&[1, 3, 8, 8], 14, Kind::Double).set_requires_grad(true);
+    // Identity: the target itself on the left half (those pixels are explained without motion),
+    // a far-off image on the right half (never the minimum).
+    let far = Tensor::ones([1, 3, 8, 8], (Kind::Double, CPU)) - &t;
+    let left = Tensor::zeros([1, 1, 8, 8], (Kind::Double, CPU));
+    let _ = left.narrow(3, 0, 3).fill_(1.0);
+    let id = &t * &left + &far * (1.0 - &left);
+    for reduction in [SourceReduction::Mean, SourceReduction::Min] {
+        let v = SourceView {
+            identity: Some(&id),
+            ..SourceView::new(&w)
+        };
+        let l = auto(reduction).forward(&t, &[v]).unwrap();
+        let g = Tensor::run_backward(&[&l], &[&w], false, false).remove(0);
+        // SSIM's 3x3 window spreads a pixel's gradient one column: column 0 reaches only the
+        // pixels of columns 0 and 1, whose identity error is exactly the tie (masked).
+        let masked = val(&g.narrow(3, 0, 1).abs().max());
+        let kept = val(&g.narrow(3, 4, 4).abs().sum(Kind::Double));
+        assert_eq!(masked, 0.0, "{reduction:?}");
+        assert!(kept > 0.0, "{reduction:?}");
+    }
+}
+
+#[test]
+fn auto_mask_min_is_the_minimum_over_reconstructions_and_identities() {
+    let t = pseudo(&[1, 3, 6, 6], 15, Kind::Double);
+    let ws: Vec<Tensor> = (0..2)
+        .map(|k| pseudo(&[1, 3, 6, 6], 16 + k, Kind::Double))
+        .collect();
+    let ids: Vec<Tensor> = (0..2)
+        .map(|k| pseudo(&[1, 3, 6, 6], 20 + k, Kind::Double))
+        .collect();
+    let views: Vec<SourceView> = (0..2)
+        .map(|k| SourceView {
+            identity: Some(&ids[k]),
+            ..SourceView::new(&ws[k])
+        })
+        .collect();
+    let terms = auto(SourceReduction::Min).terms(&t, &views).unwrap();
+    let pe = |x: &Tensor| photometric_error_map(x, &t, PHOTOMETRIC_ALPHA).unwrap();
+    let cand = Tensor::stack(
+        &[
+            pe(&ws[0]),
+            pe(&ws[1]),
+            pe(&ids[0]) + AUTO_MASK_TIE,
+            pe(&ids[1]) + AUTO_MASK_TIE,
+        ],
+        0,
+    );
+    let (min, arg) = cand.min_dim(0, false);
+    assert!((val(&terms.photometric) - val(&min.mean(Kind::Double))).abs() < 1e-12);
+    let share = val(&arg.ge(2).to_kind(Kind::Double).mean(Kind::Double));
+    assert!((val(terms.auto_masked.as_ref().unwrap()) - share).abs() < 1e-12);
+    // Every view needs its unwarped source.
+    let bare = [SourceView::new(&ws[0])];
+    assert!(matches!(
+        auto(SourceReduction::Min).terms(&t, &bare),
+        Err(LossError::Empty {
+            arg: "views.identity",
+            ..
+        })
+    ));
 }

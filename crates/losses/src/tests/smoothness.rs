@@ -96,3 +96,28 @@ proptest! {
         prop_assert!((a - b).abs() <= 1e-5 * a, "{} vs {}", a, b);
     }
 }
+
+#[test]
+fn second_order_smoothness_known_answers() {
+    let (h, w) = (5i64, 7i64);
+    let u = Tensor::arange(w, (Kind::Double, CPU))
+        .view([1, 1, 1, w])
+        .expand([1, 1, h, w], false);
+    let v = Tensor::arange(h, (Kind::Double, CPU))
+        .view([1, 1, h, 1])
+        .expand([1, 1, h, w], false);
+    // An affine disparity (a plane) costs nothing.
+    let plane = &u * 0.03 - &v * 0.02 + 0.5;
+    assert!(val(&second_order_smoothness(&plane).unwrap()).abs() < 1e-12);
+    // d = a u^2: dxx = 2a everywhere, every other second difference 0.
+    let a = 0.01;
+    let quad = &u * &u * a;
+    let l = val(&second_order_smoothness(&quad).unwrap());
+    assert!((l - 2.0 * a).abs() < 1e-12, "{l}");
+    // d = b u v: dxy = dyx = b, dxx = dyy = 0.
+    let b = 0.004;
+    let l = val(&second_order_smoothness(&(&u * &v * b)).unwrap());
+    assert!((l - 2.0 * b).abs() < 1e-12, "{l}");
+    assert!(second_order_smoothness(&Tensor::zeros([1, 2, 5, 5], (Kind::Double, CPU))).is_err());
+    assert!(second_order_smoothness(&Tensor::zeros([1, 1, 2, 5], (Kind::Double, CPU))).is_err());
+}

@@ -12,23 +12,23 @@ fn scalar(x: f64) -> Tensor {
 fn total_is_the_weighted_sum_of_the_computed_terms() {
     let w = LossWeights::default();
     let terms = LossTerms {
-        pixel: Some(scalar(0.2)),
+        photometric: Some(scalar(0.2)),
         smoothness: Some(scalar(3.0)),
         cycle: Some(scalar(0.5)),
         perceptual: Some(scalar(2.0)),
         ..LossTerms::default()
     };
     let t = total_loss(&w, &terms).unwrap();
-    let want = 0.2 * w.pixel + 3.0 * w.smoothness + 0.5 * w.cycle + 2.0 * w.perceptual;
+    let want = 0.2 * w.photometric + 3.0 * w.smoothness + 0.5 * w.cycle + 2.0 * w.perceptual;
     assert!((val(&t.total) - want).abs() < 1e-6);
     let values = t.values().unwrap();
     let names: Vec<&str> = values.iter().map(|(n, _)| *n).collect();
     assert_eq!(
         names,
-        ["total", "pixel", "smoothness", "cycle", "perceptual"]
+        ["total", "cycle", "photometric", "smoothness", "perceptual"]
     );
     assert!(
-        (values[2].1 - 3.0).abs() < 1e-6,
+        (values[3].1 - 3.0).abs() < 1e-6,
         "terms are logged unweighted"
     );
     assert_eq!(t.terms[3].weight, DEFAULT_PERCEPTUAL_WEIGHT);
@@ -79,15 +79,18 @@ fn total_rejects_bad_terms_and_weights() {
         Err(LossError::Empty { .. })
     ));
     let not_scalar = LossTerms {
-        pixel: Some(Tensor::zeros([2], (Kind::Float, CPU))),
+        photometric: Some(Tensor::zeros([2], (Kind::Float, CPU))),
         ..LossTerms::default()
     };
     assert!(matches!(
         total_loss(&w, &not_scalar),
-        Err(LossError::Shape { arg: "pixel", .. })
+        Err(LossError::Shape {
+            arg: "photometric",
+            ..
+        })
     ));
     let mixed = LossTerms {
-        pixel: Some(scalar(1.0)),
+        photometric: Some(scalar(1.0)),
         gan: Some(Tensor::from(1.0f64)),
         ..LossTerms::default()
     };
@@ -97,7 +100,7 @@ fn total_rejects_bad_terms_and_weights() {
     ));
     let negative = LossWeights { cycle: -1.0, ..w };
     let one = LossTerms {
-        pixel: Some(scalar(1.0)),
+        photometric: Some(scalar(1.0)),
         ..LossTerms::default()
     };
     assert!(matches!(

@@ -167,6 +167,37 @@ fn pair_features_do_not_depend_on_the_rest_of_the_snippet() {
 }
 
 #[test]
+fn pose_cnn_without_lstm_scores_each_pair_alone() {
+    // lstm_layers = 0 is SfMLearner's pose CNN: no recurrent parameters, and pair 0 of [a, b, c]
+    // equals pair 0 of [a, b] exactly (the BiLSTM version differs, see above).
+    let _g = tch::no_grad_guard();
+    let vs = VarStore::new(Device::Cpu);
+    let cfg = PoseNetConfig {
+        lstm_layers: 0,
+        ..PoseNetConfig::tiny()
+    };
+    let net = PoseNet::new(&vs.root(), &cfg).unwrap();
+    let names: Vec<String> = vs.variables().into_keys().collect();
+    assert!(
+        names
+            .iter()
+            .all(|n| !n.starts_with("lstm") && !n.starts_with("init_pose")),
+        "{names:?}"
+    );
+    assert_eq!(
+        vs.variables()["regressor.weight"].size(),
+        vec![6, cfg.feature_dim]
+    );
+    let snippet = Tensor::rand([2, 3, 3, 64, 96], (Kind::Float, Device::Cpu));
+    let long = net.forward_t(&snippet, false).unwrap();
+    assert_eq!(long.poses.size(), vec![2, 2, 6]);
+    assert!(long.poses.equal(&long.initial_poses));
+    let short = net.forward_t(&snippet.narrow(1, 1, 2), false).unwrap();
+    assert!(super::max_abs_diff(&long.poses.narrow(1, 1, 1), &short.poses) < 1e-7);
+    assert!(long.poses.abs().max().double_value(&[]) > 0.0);
+}
+
+#[test]
 fn discriminator_scores_each_image() {
     let _g = tch::no_grad_guard();
     let vs = VarStore::new(Device::Cpu);

@@ -61,6 +61,29 @@ fn mean_normalised_depth_known_answer_and_errors() {
         2.0 * m / 10.0,
     ];
     assert!(max_abs_diff(&batch, &want) < 1e-9, "{batch:?} vs {want:?}");
+    // Groups of one image are the per-image means, one group of two the batch mean.
+    for (over, want) in [
+        (MeanOver::Groups(1), &per_image),
+        (MeanOver::Groups(2), &batch),
+    ] {
+        let got = values(&mean_normalised_depth(&s, MIN_DEPTH, MAX_DEPTH, 2.0, over).unwrap());
+        assert!(max_abs_diff(&got, want) < 1e-12, "{over:?}: {got:?}");
+    }
+    // Four images in two snippets of two: each snippet has its own mean.
+    let s4 = t64(&[0.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0], &[4, 1, 1, 2]);
+    let g = values(
+        &mean_normalised_depth(&s4, MIN_DEPTH, MAX_DEPTH, 2.0, MeanOver::Groups(2)).unwrap(),
+    );
+    assert!(
+        max_abs_diff(&g[..4], &batch) < 1e-12 && max_abs_diff(&g[4..], &[2.0; 4]) < 1e-12,
+        "{g:?}"
+    );
+    for bad in [0, 3] {
+        assert!(matches!(
+            mean_normalised_depth(&s4, MIN_DEPTH, MAX_DEPTH, 2.0, MeanOver::Groups(bad)),
+            Err(WarpError::Shape { arg: "disp", .. })
+        ));
+    }
     assert!(matches!(
         mean_normalised_depth(&s, MIN_DEPTH, MAX_DEPTH, 0.0, MeanOver::Batch),
         Err(WarpError::InvalidValue {
@@ -106,14 +129,14 @@ proptest! {
         let (lo, hi) = (1.0 / MAX_DEPTH, 1.0 / MIN_DEPTH);
         let scaled: Vec<f64> = s.iter().map(|v| ((lo + (hi - lo) * v) * k - lo) / (hi - lo)).collect();
         let harmonic = |d: &[f64]| d.len() as f64 / d.iter().map(|v| 1.0 / v).sum::<f64>();
-        for over in [MeanOver::Image, MeanOver::Batch] {
+        for over in [MeanOver::Image, MeanOver::Batch, MeanOver::Groups(1), MeanOver::Groups(2)] {
             let run = |s: &[f64]| values(&mean_normalised_depth(&t64(s, &[2, 1, 2, 3]), MIN_DEPTH, MAX_DEPTH, c, over).unwrap());
             let d = run(&s);
             match over {
-                MeanOver::Image => for img in d.chunks(6) {
+                MeanOver::Image | MeanOver::Groups(1) => for img in d.chunks(6) {
                     prop_assert!((harmonic(img) - c).abs() < 1e-9 * c);
                 },
-                MeanOver::Batch => prop_assert!((harmonic(&d) - c).abs() < 1e-9 * c),
+                _ => prop_assert!((harmonic(&d) - c).abs() < 1e-9 * c),
             }
             let d2 = run(&scaled);
             prop_assert!(max_abs_diff(&d, &d2) < 1e-7 * c.max(1.0));

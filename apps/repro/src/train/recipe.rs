@@ -1,0 +1,188 @@
+//! `[recipe]` and `[experimental]`: how the self-supervision is set up around the paper's terms.
+//!
+//! The paper (Section 3) fixes the terms of Eq. 13 and the cycle; it leaves open how the view
+//! synthesis is arranged. `[recipe]` holds the pieces that are known to make self-supervised depth
+//! and pose converge from random weights (monodepth2, Wang et al. 2018), each an option measured in
+//! docs/RESULTS.md, under the paper's method. `[experimental]` holds switches kept from earlier
+//! investigations (docs/METHOD.md items 5 and 8) that take one value in every shipped config: they
+//! exist to reproduce those measurements and are not part of any recipe.
+
+use anyhow::{Result, bail};
+use serde::{Deserialize, Serialize};
+
+/// Which frames of a snippet are reconstructed from which.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Target {
+    /// The paper's reading: every consecutive pair (I_pre, I_cur) of the snippet, I_pre reconstructed
+    /// from I_cur alone (SfMLearner's pair loss).
+    #[default]
+    Pair,
+    /// monodepth2: the snippet's centre frame reconstructed from both neighbours, combined by the
+    /// per-pixel minimum of their errors, so a pixel that leaves one neighbour's view is scored
+    /// against the other. Needs an odd snippet length >= 3. The backward half runs on the pair
+    /// (centre, next).
+    Centre,
+}
+
+/// The depth the warps use, from the depth net's sigmoid `s`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DepthUnit {
+    /// DESIGN.md's bounded map `1 / (1/100 + (1/0.1 - 1/100) s)` (monodepth2).
+    Bounded,
+    /// Mean-normalised per image (Wang et al. 2018): each image's depth has harmonic mean
+    /// `mean_depth`, so the image losses cannot move the depth level (docs/METHOD.md item 13).
+    #[default]
+    Image,
+    /// Mean-normalised over the whole batch.
+    Batch,
+    /// Mean-normalised over each snippet: one unit for all frames of a snippet, so the forward and
+    /// backward translations of L_cyc are in the same unit.
+    Snippet,
+}
+
+/// Batch-norm mode of the pose net in the backward half.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BatchNormMode {
+    /// Training mode: batch statistics, and the running statistics updated from the synthesised pairs.
+    #[default]
+    Train,
+    /// Evaluation mode: running statistics, left untouched by the synthesised pairs (the test-time
+    /// network sees real pairs only); dropout is off in this pass too.
+    Eval,
+}
+
+/// The form of the smoothness term (weight `[loss] smoothness`, divided by 2^scale).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SmoothnessForm {
+    /// Eq. 6: first-order, edge-aware, on the mean-normalised disparity (monodepth2).
+    #[default]
+    EdgeAware,
+    /// SfMLearner's second-order smoothness of the disparity (not edge-aware).
+    SecondOrder,
+}
+
+/// `[recipe]`: the convergence pieces under the paper's method.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RecipeConfig {
+    /// Which frames are reconstructed from which ([`Target`]).
+    pub target: Target,
+    /// monodepth2's auto-masking (`fogvo_losses::PixelLoss::auto_mask`): a pixel whose unwarped
+    /// source already matches the target as well as the warp does carries no gradient.
+    pub auto_mask: bool,
+    /// Compute the pixel and gradient losses of every scale at the input resolution (monodepth2:
+    /// coarse disparities and masks upsampled to H x W on the pyramid's grid), instead of at each
+    /// scale's own size (SfMLearner's pyramid). Smoothness stays at each scale.
+    pub full_resolution_scales: bool,
+    /// The depth the warps use ([`DepthUnit`]). Evaluation is unaffected (median scaling).
+    pub depth_unit: DepthUnit,
+    /// Harmonic mean depth of the mean-normalised units (ignored by `bounded`).
+    pub mean_depth: f64,
+    /// Batch norm of the backward half's pose pass ([`BatchNormMode`]).
+    pub backward_pose_bn: BatchNormMode,
+    /// The smoothness term's form ([`SmoothnessForm`]).
+    pub smoothness_form: SmoothnessForm,
+    /// The pose every pair starts from, `[wx, wy, wz, tx, ty, tz]`: the pose net's last layer starts
+    /// at zero weights with the bias that gives it (`fogvo_nets::PoseNetConfig::initial_pose`;
+    /// docs/METHOD.md item 15). Empty: PyTorch's random initialisation, whose heading offset follows
+    /// the seed.
+    pub initial_pose: Vec<f64>,
+}
+
+impl Default for RecipeConfig {
+    /// The recipe every config before `[recipe]` existed trained with.
+    fn default() -> Self {
+        Self {
+            target: Target::Pair,
+            auto_mask: false,
+            full_resolution_scales: false,
+            depth_unit: DepthUnit::Image,
+            mean_depth: 0.1,
+            backward_pose_bn: BatchNormMode::Train,
+            smoothness_form: SmoothnessForm::EdgeAware,
+            initial_pose: Vec::new(),
+        }
+    }
+}
+
+impl RecipeConfig {
+    /// `initial_pose` as the pose net wants it: `None` when empty, else exactly six finite values.
+    pub fn initial_pose(&self) -> Result<Option<[f64; 6]>> {
+        if self.initial_pose.is_empty() {
+            return Ok(None);
+        }
+        let p: [f64; 6] = self
+            .initial_pose
+            .clone()
+            .try_into()
+            .map_err(|v: Vec<f64>| {
+                anyhow::anyhow!(
+                    "recipe.initial_pose needs 6 values [wx, wy, wz, tx, ty, tz] or none, got {}",
+                    v.len()
+                )
+            })?;
+        if p.iter().any(|v| !v.is_finite()) {
+            bail!("recipe.initial_pose must hold finite numbers, got {p:?}");
+        }
+        Ok(Some(p))
+    }
+
+    /// Checks the values serde cannot; `snippet_length` is `[data] snippet_length`.
+    pub fn validate(&self, snippet_length: usize) -> Result<()> {
+        if !(self.mean_depth.is_finite() && self.mean_depth > 0.0) {
+            bail!(
+                "recipe.mean_depth must be a positive number, got {}",
+                self.mean_depth
+            );
+        }
+        if self.target == Target::Centre && (snippet_length < 3 || snippet_length % 2 == 0) {
+            bail!(
+                "recipe.target = \"centre\" needs an odd data.snippet_length >= 3, got {snippet_length}"
+            );
+        }
+        self.initial_pose()?;
+        Ok(())
+    }
+
+    /// The fogvo-warp normalisation of the warps' depth for snippets of `snippet_length` frames
+    /// (`None`: the bounded map).
+    pub fn mean_over(&self, snippet_length: usize) -> Option<fogvo_warp::MeanOver> {
+        match self.depth_unit {
+            DepthUnit::Bounded => None,
+            DepthUnit::Image => Some(fogvo_warp::MeanOver::Image),
+            DepthUnit::Batch => Some(fogvo_warp::MeanOver::Batch),
+            DepthUnit::Snippet => Some(fogvo_warp::MeanOver::Groups(snippet_length as i64)),
+        }
+    }
+}
+
+/// `[experimental]`: switches kept to reproduce earlier measurements; one value in every shipped
+/// config. Not a recipe: see docs/METHOD.md items 5 and 8 for what the other values did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExperimentalConfig {
+    /// Stop the gradient of the backward half at its input `Î_pre` (`true` in every config): with
+    /// `false` the backward half pulls the forward half towards zero motion, where the two warps
+    /// cancel (docs/METHOD.md item 5).
+    pub detach_backward_input: bool,
+    /// Let the backward losses train the depth net through `D_cur` (`false` in every config: with
+    /// `true` the disparity saturated within 50 demo steps, docs/METHOD.md item 5).
+    pub backward_depth_grad: bool,
+    /// Restrict the image losses to the warp's valid pixels (`false` in every config: a masked mean
+    /// has a degenerate minimum at the lower depth bound, docs/METHOD.md item 8).
+    pub valid_mask: bool,
+}
+
+impl Default for ExperimentalConfig {
+    fn default() -> Self {
+        Self {
+            detach_backward_input: true,
+            backward_depth_grad: false,
+            valid_mask: false,
+        }
+    }
+}
