@@ -1,15 +1,22 @@
 //! `repro synth`: the embedded synthetic foggy driving world, written in the KITTI odometry layout.
 //!
-//! A procedural street scene ([`scene`]) is ray cast on the CPU ([`render`], 2x2 supersampling, exact
-//! z-depth) along a random drive ([`path`], camera 1.65 m above the road, 0.5-1.5 m per frame, rounded
-//! turns). Each frame gets a seeded illumination change (global gain plus a smooth local field) and fog
-//! from `fogvo-haze` (the Foggy Cityscapes pipeline at `--beta`). Output, per sequence `XX`:
+//! Two trajectories (`--trajectory`):
+//! - `kitti` (default): sequence NN is driven along KITTI odometry's ground-truth poses of NN ([`kitti`],
+//!   embedded), at KITTI's timestamps, with that sequence's P2 intrinsics scaled to `--size`; the scene
+//!   is generated around the driven path ([`town`], [`road`]: a street along the whole path, the ground
+//!   following its height, facades, trees, poles and parked cars on both sides).
+//! - `grid`: the earlier random drive on a Manhattan street grid ([`path`], [`scene`]).
+//!
+//! Both are ray cast on the CPU ([`render`], 2x2 supersampling, exact z-depth). Each frame gets an
+//! illumination change ([`illum`], `--illumination kitti|hard|none`) and fog from `fogvo-haze` (the
+//! Foggy Cityscapes pipeline at `--beta`). Output, per sequence `XX`:
 //!
 //! ```text
+//! OUT/synth_settings.json                   the settings, written before any other file (resume check)
 //! OUT/manifest.json                         generator settings, intrinsics, fog, per-sequence lengths
 //! OUT/poses/XX.txt                          camera-to-world 3x4 per frame (KITTI), frame 0 = identity
 //! OUT/sequences/XX/calib.txt                P0..P3 (stereo baseline 0.54 m) and Tr
-//! OUT/sequences/XX/times.txt                10 Hz timestamps
+//! OUT/sequences/XX/times.txt                timestamps (KITTI's for `kitti`, 10 Hz for `grid`)
 //! OUT/sequences/XX/image_2/NNNNNN.png       foggy left image (the training input)
 //! OUT/sequences/XX/image_2_clear/NNNNNN.png the clear image J with the same illumination (I = J t + A (1 - t))
 //! OUT/sequences/XX/depth/NNNNNN.png         z-depth, KITTI 16-bit PNG (value / 256 = metres, 0 = sky)
@@ -17,13 +24,18 @@
 //! ```
 //!
 //! Deterministic for a seed (each sequence draws from its own ChaCha8 stream); resumable (a frame whose
-//! files exist is skipped; every file is written under a temporary name and renamed).
+//! files exist is skipped; every file is written under a temporary name and renamed; the settings are
+//! recorded first, and a rerun with other settings is refused).
 
 pub mod geom;
+pub mod illum;
+pub mod kitti;
 pub mod noise;
 pub mod path;
 pub mod render;
+pub mod road;
 pub mod scene;
+pub mod town;
 mod writer;
 
 #[cfg(test)]
@@ -39,18 +51,32 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-pub use path::{CAMERA_HEIGHT, CameraPath};
+pub use illum::Illumination;
+pub use kitti::KittiTrajectory;
+pub use path::{CAMERA_HEIGHT, CamPose, CameraPath};
 pub use render::Camera;
 pub use scene::Scene;
 
 /// Stereo baseline of the KITTI colour cameras (m), used for P1/P3 and `image_3`.
 pub const STEREO_BASELINE: f64 = 0.54;
-/// Frame period (s): KITTI's 10 Hz.
+/// Frame period (s) of the grid world: KITTI's 10 Hz.
 pub const FRAME_PERIOD: f64 = 0.1;
 /// Depth given to sky pixels for fog synthesis (m): far enough that `t = exp(-beta l)` is ~0.
 pub const SKY_FOG_DEPTH: f32 = scene::FAR_DEPTH;
 /// Name of the manifest file at the output root.
 pub const MANIFEST: &str = "manifest.json";
+/// Name of the settings file, written before any other output (what a resume is checked against).
+pub const SETTINGS: &str = "synth_settings.json";
+/// Largest image height accepted by `--size` (px).
+pub const MAX_HEIGHT: usize = 2048;
+/// Largest image width accepted by `--size` (px).
+pub const MAX_WIDTH: usize = 4096;
+/// Most sequences of the grid world (`--sequences`).
+pub const MAX_GRID_SEQUENCES: usize = 100;
+/// Most frames per sequence (`--frames`).
+pub const MAX_FRAMES: usize = 100_000;
+/// Frames per grid-world sequence when `--frames` is not given.
+pub const GRID_DEFAULT_FRAMES: usize = 300;
 
 /// Image size `HEIGHTxWIDTH` in pixels, e.g. `128x416`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -80,6 +106,11 @@ impl FromStr for ImageSize {
                 "size `{s}`: height and width must be at least 8 px"
             ));
         }
+        if height > MAX_HEIGHT || width > MAX_WIDTH {
+            return Err(format!(
+                "size `{s}`: at most {MAX_HEIGHT}x{MAX_WIDTH} (height x width) px"
+            ));
+        }
         Ok(Self { height, width })
     }
 }
@@ -90,19 +121,75 @@ impl std::fmt::Display for ImageSize {
     }
 }
 
+/// Which camera path the world is rendered along.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Trajectory {
+    /// KITTI odometry's ground-truth trajectories 00-10, the scene built around each.
+    Kitti,
+    /// The random drive on the Manhattan street grid.
+    Grid,
+}
+
+/// `--sequences`: a count `N` (sequences 00 .. N-1) or a comma-separated list of names (`00,09,10`;
+/// a single name is written with its leading zero, `05`, or a trailing comma, `10,`).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum SequenceSelection {
+    /// The first `n` sequences.
+    Count(usize),
+    /// These sequences.
+    List(Vec<usize>),
+}
+
+impl FromStr for SequenceSelection {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        let t = s.trim();
+        let is_list = t.contains(',') || (t.len() >= 2 && t.starts_with('0'));
+        let num = |v: &str| -> std::result::Result<usize, String> {
+            let v = v.trim();
+            if v.is_empty() || v.len() > 7 || !v.bytes().all(|b| b.is_ascii_digit()) {
+                return Err(format!("`{s}`: `{v}` is not a sequence number"));
+            }
+            v.parse().map_err(|_| format!("`{s}`: `{v}` is not a sequence number"))
+        };
+        if is_list {
+            let mut list = Vec::new();
+            for part in t.split(',').filter(|p| !p.trim().is_empty()) {
+                let n = num(part)?;
+                if list.contains(&n) {
+                    return Err(format!("`{s}`: sequence {n:02} listed twice"));
+                }
+                list.push(n);
+            }
+            if list.is_empty() {
+                return Err(format!("`{s}`: no sequence listed"));
+            }
+            Ok(Self::List(list))
+        } else {
+            Ok(Self::Count(num(t)?))
+        }
+    }
+}
+
 /// `repro synth`: render the embedded synthetic foggy world in the KITTI odometry layout.
 #[derive(clap::Args, Debug, Clone)]
 pub struct SynthArgs {
     /// Output root (created if missing; an existing world with the same settings is resumed).
     #[arg(long)]
     pub out: PathBuf,
-    /// Number of sequences, named 00, 01, ... (11 gives KITTI's 00-08 train / 09-10 test split).
-    #[arg(long, default_value_t = 11)]
-    pub sequences: usize,
-    /// Frames per sequence.
-    #[arg(long, default_value_t = 300)]
-    pub frames: usize,
-    /// Image size HEIGHTxWIDTH.
+    /// Camera path: `kitti` (KITTI odometry's GT trajectories 00-10) or `grid` (random street-grid drive).
+    #[arg(long, value_enum, default_value_t = Trajectory::Kitti)]
+    pub trajectory: Trajectory,
+    /// Which sequences: a count N (00 .. N-1; at most 11 for kitti, 100 for grid) or a list such as
+    /// 00,09,10 (default: all 11 for kitti, 11 for grid).
+    #[arg(long)]
+    pub sequences: Option<SequenceSelection>,
+    /// Frames per sequence: the first N frames (kitti: default all, a shorter sequence is rendered whole;
+    /// grid: default 300).
+    #[arg(long)]
+    pub frames: Option<usize>,
+    /// Image size HEIGHTxWIDTH (at most 2048x4096).
     #[arg(long, default_value = "128x416")]
     pub size: ImageSize,
     /// Fog attenuation coefficient beta (1/m); 0 gives clear images in image_2.
@@ -114,10 +201,13 @@ pub struct SynthArgs {
     /// Also render the right camera (`image_3`, 0.54 m to the right).
     #[arg(long)]
     pub right: bool,
-    /// Turn off the per-frame illumination changes.
+    /// Illumination changes: `kitti` (slow, KITTI-sized), `hard` (strong, independent per frame), `none`.
+    #[arg(long, value_enum, default_value_t = Illumination::Kitti, conflicts_with = "no_illumination")]
+    pub illumination: Illumination,
+    /// The same as `--illumination none`.
     #[arg(long)]
     pub no_illumination: bool,
-    /// Also write a sample picture (clear | foggy | depth of frame 0 of sequence 00) to this PNG.
+    /// Also write a sample picture (clear | foggy | depth of frame 0 of the first sequence) to this PNG.
     #[arg(long)]
     pub sample: Option<PathBuf>,
     /// Hide the progress bar.
@@ -125,7 +215,127 @@ pub struct SynthArgs {
     pub quiet: bool,
 }
 
-/// Everything that determines the rendered world (what the manifest records and a resume must match).
+/// Everything that determines a rendered world (what `synth_settings.json` and the manifest record and
+/// a resume must match).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SynthConfig {
+    /// Camera path.
+    pub trajectory: Trajectory,
+    /// Sequence indices (names `{:02}`).
+    pub sequences: Vec<usize>,
+    /// The first N frames of each sequence (`None`: all of a KITTI sequence; 300 for grid).
+    pub frames: Option<usize>,
+    /// Image size.
+    pub size: ImageSize,
+    /// Fog attenuation (1/m).
+    pub beta: f64,
+    /// Seed.
+    pub seed: u64,
+    /// Right camera rendered.
+    pub right: bool,
+    /// Illumination changes.
+    pub illumination: Illumination,
+}
+
+impl SynthConfig {
+    /// The settings of `repro synth` arguments, with every limit checked (nothing is written yet).
+    pub fn from_args(a: &SynthArgs) -> Result<Self> {
+        let max_seq = match a.trajectory {
+            Trajectory::Kitti => kitti::KITTI_SEQUENCES,
+            Trajectory::Grid => MAX_GRID_SEQUENCES,
+        };
+        let sequences = match &a.sequences {
+            None => (0..kitti::KITTI_SEQUENCES).collect(),
+            Some(SequenceSelection::Count(n)) if *n > max_seq => bail!(
+                "synth: --sequences {n}: --trajectory {} has at most {max_seq} sequences",
+                match a.trajectory {
+                    Trajectory::Kitti => "kitti",
+                    Trajectory::Grid => "grid",
+                }
+            ),
+            Some(SequenceSelection::Count(n)) => (0..*n).collect::<Vec<_>>(),
+            Some(SequenceSelection::List(l)) => l.clone(),
+        };
+        let cfg = Self {
+            trajectory: a.trajectory,
+            sequences,
+            frames: a.frames,
+            size: a.size,
+            beta: a.beta,
+            seed: a.seed,
+            right: a.right,
+            illumination: if a.no_illumination {
+                Illumination::None
+            } else {
+                a.illumination
+            },
+        };
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Checks every bound before anything is allocated or written; the message names the flag.
+    pub fn validate(&self) -> Result<()> {
+        let count = self.sequences.len();
+        let max_seq = match self.trajectory {
+            Trajectory::Kitti => kitti::KITTI_SEQUENCES,
+            Trajectory::Grid => MAX_GRID_SEQUENCES,
+        };
+        if count == 0 {
+            bail!("synth: --sequences selects no sequence");
+        }
+        if let Some(&bad) = self.sequences.iter().find(|&&s| s >= max_seq) {
+            bail!(
+                "synth: --sequences: sequence {bad:02} does not exist for --trajectory {} (00-{:02})",
+                self.trajectory_name(),
+                max_seq - 1
+            );
+        }
+        if let Some(f) = self.frames {
+            if f < 2 {
+                bail!("synth: --frames must be at least 2 (got {f})");
+            }
+            if f > MAX_FRAMES {
+                bail!("synth: --frames {f}: at most {MAX_FRAMES} frames per sequence");
+            }
+        }
+        if self.size.height > MAX_HEIGHT
+            || self.size.width > MAX_WIDTH
+            || self.size.height < 8
+            || self.size.width < 8
+        {
+            bail!(
+                "synth: --size {}: between 8x8 and {MAX_HEIGHT}x{MAX_WIDTH} px",
+                self.size
+            );
+        }
+        if !(self.beta >= 0.0 && self.beta.is_finite()) {
+            bail!("synth: --beta must be finite and >= 0 (got {})", self.beta);
+        }
+        Ok(())
+    }
+
+    fn trajectory_name(&self) -> &'static str {
+        match self.trajectory {
+            Trajectory::Kitti => "kitti",
+            Trajectory::Grid => "grid",
+        }
+    }
+
+    /// Frames rendered of sequence `seq`.
+    pub fn frames_of(&self, seq: usize) -> usize {
+        match self.trajectory {
+            Trajectory::Kitti => {
+                let n = kitti::FRAMES[seq.min(kitti::KITTI_SEQUENCES - 1)];
+                self.frames.map_or(n, |f| f.min(n))
+            }
+            Trajectory::Grid => self.frames.unwrap_or(GRID_DEFAULT_FRAMES),
+        }
+    }
+}
+
+/// The grid world's settings (the form the crate's tests use): `sequences` 00 .. N-1 on the street
+/// grid, `illumination` true = `hard`, false = `none`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct WorldConfig {
     /// Number of sequences.
@@ -140,20 +350,25 @@ pub struct WorldConfig {
     pub seed: u64,
     /// Right camera rendered.
     pub right: bool,
-    /// Illumination changes applied.
+    /// Illumination changes applied (`hard`).
     pub illumination: bool,
 }
 
-impl From<&SynthArgs> for WorldConfig {
-    fn from(a: &SynthArgs) -> Self {
+impl From<&WorldConfig> for SynthConfig {
+    fn from(w: &WorldConfig) -> Self {
         Self {
-            sequences: a.sequences,
-            frames: a.frames,
-            size: a.size,
-            beta: a.beta,
-            seed: a.seed,
-            right: a.right,
-            illumination: !a.no_illumination,
+            trajectory: Trajectory::Grid,
+            sequences: (0..w.sequences).collect(),
+            frames: Some(w.frames),
+            size: w.size,
+            beta: w.beta,
+            seed: w.seed,
+            right: w.right,
+            illumination: if w.illumination {
+                Illumination::Hard
+            } else {
+                Illumination::None
+            },
         }
     }
 }
@@ -165,6 +380,8 @@ pub struct SequenceInfo {
     pub name: String,
     /// Frames written.
     pub frames: usize,
+    /// Left-camera intrinsics used (px): fx, fy, cx, cy.
+    pub intrinsics: [f64; 4],
     /// Distance driven (m).
     pub length_m: f64,
     /// Smallest and largest frame-to-frame camera displacement (m).
@@ -183,9 +400,14 @@ pub struct Manifest {
     /// Version of the generator.
     pub version: String,
     /// Settings.
-    pub config: WorldConfig,
-    /// Left-camera intrinsics at the output size (px): fx, fy, cx, cy.
+    pub config: SynthConfig,
+    /// Left-camera intrinsics of the first sequence at the output size (px): fx, fy, cx, cy (each
+    /// sequence's own are in `sequences`).
     pub intrinsics: [f64; 4],
+    /// How the intrinsics were obtained.
+    pub intrinsics_note: String,
+    /// What the poses are.
+    pub poses_note: String,
     /// Stereo baseline (m).
     pub baseline_m: f64,
     /// Camera height above the road (m).
@@ -200,7 +422,48 @@ pub struct Manifest {
     pub sequences: Vec<SequenceInfo>,
 }
 
-/// The scene and path of sequence `seq` of a world with seed `seed`.
+/// The camera path of one sequence.
+#[derive(Clone, Debug)]
+pub enum Drive {
+    /// A random street-grid drive.
+    Grid(CameraPath),
+    /// A KITTI GT trajectory.
+    Kitti(KittiTrajectory),
+}
+
+impl Drive {
+    /// Number of frames.
+    pub fn frames(&self) -> usize {
+        match self {
+            Self::Grid(p) => p.frames(),
+            Self::Kitti(k) => k.frames(),
+        }
+    }
+
+    /// Camera pose of frame `k`.
+    pub fn pose(&self, k: usize) -> CamPose {
+        match self {
+            Self::Grid(p) => p.pose(k),
+            Self::Kitti(t) => t.pose(k),
+        }
+    }
+}
+
+/// One sequence ready to render: scene, path (the frames to write), camera, illumination.
+pub struct SequenceWorld {
+    /// Index (name `{:02}`).
+    pub index: usize,
+    /// The scene.
+    pub scene: Scene,
+    /// The frames to render.
+    pub drive: Drive,
+    /// Intrinsics at the output size.
+    pub cam: Camera,
+    /// Per-frame illumination.
+    pub illum: illum::SequenceIllumination,
+}
+
+/// The scene and path of sequence `seq` of a grid world with seed `seed`.
 pub fn build_sequence(seed: u64, seq: usize, frames: usize) -> (Scene, CameraPath) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     rng.set_stream(seq as u64);
@@ -209,12 +472,142 @@ pub fn build_sequence(seed: u64, seq: usize, frames: usize) -> (Scene, CameraPat
     (scene, path)
 }
 
+/// The scene around KITTI sequence `seq`'s whole GT trajectory (the same whatever `frames`) and the
+/// trajectory's first `frames` frames.
+pub fn build_kitti_sequence(seed: u64, seq: usize, frames: usize) -> Result<(Scene, KittiTrajectory)> {
+    let full = KittiTrajectory::load(seq, kitti::FRAMES[seq.min(kitti::KITTI_SEQUENCES - 1)])?;
+    let cams: Vec<(geom::Vec3, geom::Vec3, geom::Vec3)> = (0..full.frames())
+        .map(|k| {
+            let p = full.pose(k);
+            let col = |j: usize| geom::Vec3::new(p.rot[0][j], p.rot[1][j], p.rot[2][j]);
+            (p.pos, col(0), col(2))
+        })
+        .collect();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(seq as u64);
+    let scene = town::generate(&cams, &mut rng);
+    let mut traj = full;
+    traj.poses.truncate(frames);
+    traj.times.truncate(frames);
+    Ok((scene, traj))
+}
+
 /// Sequence name for index `i`: two digits, like KITTI.
 pub fn sequence_name(i: usize) -> String {
     format!("{i:02}")
 }
 
-/// Renders the whole world into `out` (the library form of `repro synth`).
+/// Builds sequence `seq` of the world `cfg`.
+pub fn build_world_sequence(cfg: &SynthConfig, seq: usize) -> Result<SequenceWorld> {
+    let frames = cfg.frames_of(seq);
+    let (w, h) = (cfg.size.width, cfg.size.height);
+    let (scene, drive, cam) = match cfg.trajectory {
+        Trajectory::Grid => {
+            let (scene, path) = build_sequence(cfg.seed, seq, frames);
+            (scene, Drive::Grid(path), Camera::kitti_scaled(w, h))
+        }
+        Trajectory::Kitti => {
+            let (scene, traj) = build_kitti_sequence(cfg.seed, seq, frames)?;
+            (scene, Drive::Kitti(traj), Camera::kitti_sequence(seq, w, h))
+        }
+    };
+    Ok(SequenceWorld {
+        index: seq,
+        scene,
+        drive,
+        cam,
+        illum: illum::SequenceIllumination::new(cfg.illumination, cfg.seed, seq, frames),
+    })
+}
+
+/// The differences between recorded and requested settings, `key: recorded vs requested`.
+fn settings_diff(old: &serde_json::Value, new: &serde_json::Value) -> String {
+    let mut out = Vec::new();
+    if let (Some(a), Some(b)) = (old.as_object(), new.as_object()) {
+        for (k, v) in b {
+            let o = a.get(k).cloned().unwrap_or(serde_json::Value::Null);
+            if &o != v {
+                out.push(format!("{k}: {o} there, {v} requested"));
+            }
+        }
+        for (k, v) in a {
+            if !b.contains_key(k) {
+                out.push(format!("{k}: {v} there, absent requested"));
+            }
+        }
+    } else {
+        out.push(format!("{old} there, {new} requested"));
+    }
+    out.join("; ")
+}
+
+/// Refuses an output folder that holds a world with other settings, then records `cfg` in
+/// [`SETTINGS`] (before any other file is written).
+fn claim_output(cfg: &SynthConfig, out: &Path) -> Result<()> {
+    let want = serde_json::to_value(cfg)?;
+    let settings_path = out.join(SETTINGS);
+    let manifest_path = out.join(MANIFEST);
+    let recorded = if settings_path.exists() {
+        let text = std::fs::read_to_string(&settings_path)
+            .with_context(|| format!("reading {}", settings_path.display()))?;
+        Some((
+            settings_path.clone(),
+            serde_json::from_str::<serde_json::Value>(&text)
+                .with_context(|| format!("parsing {}", settings_path.display()))?,
+        ))
+    } else if manifest_path.exists() {
+        let text = std::fs::read_to_string(&manifest_path)
+            .with_context(|| format!("reading {}", manifest_path.display()))?;
+        let v: serde_json::Value = serde_json::from_str(&text)
+            .with_context(|| format!("parsing {}", manifest_path.display()))?;
+        Some((
+            manifest_path.clone(),
+            v.get("config").cloned().unwrap_or(serde_json::Value::Null),
+        ))
+    } else {
+        None
+    };
+    if let Some((path, old)) = recorded
+        && old != want
+    {
+        bail!(
+            "{} was made with different settings ({}); choose another --out or delete it",
+            path.display(),
+            settings_diff(&old, &want)
+        );
+    }
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    writer::write_atomic(&settings_path, serde_json::to_string_pretty(cfg)?.as_bytes())?;
+    Ok(())
+}
+
+/// Removes the temporary files (`*.tmp`) a killed run left in the world's folders.
+fn remove_stale_temps(out: &Path, names: &[String]) -> Result<usize> {
+    let mut dirs = vec![out.to_path_buf(), out.join("poses")];
+    for n in names {
+        let d = out.join("sequences").join(n);
+        for sub in ["image_2", "image_2_clear", "depth", "image_3"] {
+            dirs.push(d.join(sub));
+        }
+        dirs.push(d);
+    }
+    let mut removed = 0;
+    for d in dirs {
+        let Ok(entries) = std::fs::read_dir(&d) else {
+            continue;
+        };
+        for e in entries.flatten() {
+            let p = e.path();
+            if p.extension().is_some_and(|x| x == "tmp") && p.is_file() {
+                std::fs::remove_file(&p).with_context(|| format!("removing {}", p.display()))?;
+                removed += 1;
+            }
+        }
+    }
+    Ok(removed)
+}
+
+/// Renders the grid world of `cfg` into `out` (see [`generate`]).
 pub fn generate_world(cfg: &WorldConfig, out: &Path, progress: bool) -> Result<Manifest> {
     if cfg.sequences == 0 || cfg.frames < 2 {
         bail!(
@@ -223,33 +616,27 @@ pub fn generate_world(cfg: &WorldConfig, out: &Path, progress: bool) -> Result<M
             cfg.frames
         );
     }
-    if !(cfg.beta >= 0.0 && cfg.beta.is_finite()) {
-        bail!("synth: --beta must be finite and >= 0 (got {})", cfg.beta);
+    generate(&SynthConfig::from(cfg), out, progress)
+}
+
+/// Renders the whole world into `out` (the library form of `repro synth`).
+pub fn generate(cfg: &SynthConfig, out: &Path, progress: bool) -> Result<Manifest> {
+    cfg.validate()?;
+    claim_output(cfg, out)?;
+    let names: Vec<String> = cfg.sequences.iter().map(|&s| sequence_name(s)).collect();
+    remove_stale_temps(out, &names)?;
+    let seqs: Vec<SequenceWorld> = cfg
+        .sequences
+        .par_iter()
+        .map(|&s| build_world_sequence(cfg, s))
+        .collect::<Result<_>>()?;
+    for w in &seqs {
+        writer::write_sequence_files(out, &sequence_name(w.index), &w.cam, &w.drive, cfg.right)?;
     }
-    let manifest_path = out.join(MANIFEST);
-    if manifest_path.exists() {
-        let text = std::fs::read_to_string(&manifest_path)
-            .with_context(|| format!("reading {}", manifest_path.display()))?;
-        let old: Manifest = serde_json::from_str(&text)
-            .with_context(|| format!("parsing {}", manifest_path.display()))?;
-        if old.config != *cfg {
-            bail!(
-                "{} was made with different settings ({:?}); choose another --out or delete it",
-                manifest_path.display(),
-                old.config
-            );
-        }
-    }
-    let cam = Camera::kitti_scaled(cfg.size.width, cfg.size.height);
-    let seqs: Vec<(Scene, CameraPath)> = (0..cfg.sequences)
-        .into_par_iter()
-        .map(|s| build_sequence(cfg.seed, s, cfg.frames))
-        .collect();
-    for (s, (_, path)) in seqs.iter().enumerate() {
-        writer::write_sequence_files(out, &sequence_name(s), &cam, path, cfg.right)?;
-    }
-    let jobs: Vec<(usize, usize)> = (0..cfg.sequences)
-        .flat_map(|s| (0..cfg.frames).map(move |k| (s, k)))
+    let jobs: Vec<(usize, usize)> = seqs
+        .iter()
+        .enumerate()
+        .flat_map(|(i, w)| (0..w.drive.frames()).map(move |k| (i, k)))
         .collect();
     let bar = if progress {
         let b = ProgressBar::new(jobs.len() as u64);
@@ -261,9 +648,9 @@ pub fn generate_world(cfg: &WorldConfig, out: &Path, progress: bool) -> Result<M
     } else {
         ProgressBar::hidden()
     };
-    jobs.par_iter().try_for_each(|&(s, k)| -> Result<()> {
-        let (scene, path) = &seqs[s];
-        writer::write_frame(out, &sequence_name(s), scene, path, &cam, cfg, s, k)?;
+    jobs.par_iter().try_for_each(|&(i, k)| -> Result<()> {
+        let w = &seqs[i];
+        writer::write_frame(out, &sequence_name(w.index), w, cfg, k)?;
         bar.inc(1);
         Ok(())
     })?;
@@ -271,40 +658,48 @@ pub fn generate_world(cfg: &WorldConfig, out: &Path, progress: bool) -> Result<M
 
     let sequences = seqs
         .iter()
-        .enumerate()
-        .map(|(s, (scene, path))| {
-            let steps: Vec<f64> = (1..path.frames())
-                .map(|k| f64::from((path.pose(k).pos - path.pose(k - 1).pos).norm()))
+        .map(|w| {
+            let steps: Vec<f64> = (1..w.drive.frames())
+                .map(|k| f64::from((w.drive.pose(k).pos - w.drive.pose(k - 1).pos).norm()))
                 .collect();
             SequenceInfo {
-                name: sequence_name(s),
-                frames: path.frames(),
+                name: sequence_name(w.index),
+                frames: w.drive.frames(),
+                intrinsics: [w.cam.fx, w.cam.fy, w.cam.cx, w.cam.cy],
                 length_m: steps.iter().sum(),
                 step_min_m: steps.iter().copied().fold(f64::INFINITY, f64::min),
                 step_max_m: steps.iter().copied().fold(0.0, f64::max),
-                primitives: scene.prims.len(),
+                primitives: w.scene.prims.len(),
             }
         })
-        .collect();
+        .collect::<Vec<_>>();
+    let cam0 = seqs[0].cam;
     let manifest = Manifest {
         generator: "fogvo repro synth".into(),
         version: env!("CARGO_PKG_VERSION").into(),
         config: cfg.clone(),
-        intrinsics: [cam.fx, cam.fy, cam.cx, cam.cy],
+        intrinsics: [cam0.fx, cam0.fy, cam0.cx, cam0.cy],
+        intrinsics_note: match cfg.trajectory {
+            Trajectory::Kitti => "each sequence's KITTI odometry P2 (00-02: 718.856, 607.1928, 185.2157 at                  1241x376; 03: 721.5377, 609.5593, 172.854 at 1242x375; 04-10: 707.0912, 601.8873, 183.1104                  at 1226x370) scaled to the output size: fx' = s_x fx, fy' = s_y fy, c' = s (c + 1/2) - 1/2                  (fogvo_warp::Intrinsics::resized)"
+                .into(),
+            Trajectory::Grid => "KITTI P2 of sequences 00-02 (718.856, 607.1928, 185.2157 at 1241x376) scaled                  to the output size: fx' = s_x fx, fy' = s_y fy, c' = s (c + 1/2) - 1/2                  (fogvo_warp::Intrinsics::resized)"
+                .into(),
+        },
+        poses_note: match cfg.trajectory {
+            Trajectory::Kitti => "KITTI odometry ground truth (camera 0), the first lines of the official                  poses/XX.txt verbatim; the rendering camera (camera 2) is taken to coincide with camera 0                  (KITTI's camera 2 sits 0.06 m to its left); times.txt are KITTI's timestamps verbatim"
+                .into(),
+            Trajectory::Grid => "the random street-grid drive, P_k = inv(C_0) C_k; times k * 0.1 s".into(),
+        },
         baseline_m: STEREO_BASELINE,
         camera_height_m: f64::from(CAMERA_HEIGHT),
         fog: writer::fog_description(cfg.beta),
-        illumination: if cfg.illumination {
-            writer::ILLUMINATION_DESCRIPTION.into()
-        } else {
-            "none".into()
-        },
+        illumination: cfg.illumination.description(),
         depth_format:
             "KITTI 16-bit PNG: metres = value / 256, 0 = no depth (sky or beyond 255.99 m)".into(),
         sequences,
     };
     let text = serde_json::to_string_pretty(&manifest)?;
-    writer::write_atomic(&manifest_path, text.as_bytes())?;
+    writer::write_atomic(&out.join(MANIFEST), text.as_bytes())?;
     Ok(manifest)
 }
 
@@ -340,17 +735,17 @@ mod malloc_tuning {
 
 /// Entry point of `repro synth`.
 pub fn run(args: &SynthArgs) -> Result<()> {
+    let cfg = SynthConfig::from_args(args)?;
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     malloc_tuning::keep_frame_buffers_in_heap();
-    let cfg = WorldConfig::from(args);
     let start = std::time::Instant::now();
-    let manifest = generate_world(&cfg, &args.out, !args.quiet)?;
+    let manifest = generate(&cfg, &args.out, !args.quiet)?;
     let secs = start.elapsed().as_secs_f64();
-    let frames = cfg.sequences * cfg.frames;
+    let frames: usize = manifest.sequences.iter().map(|s| s.frames).sum();
     println!(
-        "synth: {} sequences x {} frames at {} in {:.1} s ({:.1} frames/s) -> {}",
-        cfg.sequences,
-        cfg.frames,
+        "synth: {} sequences, {} frames at {} in {:.1} s ({:.1} frames/s) -> {}",
+        manifest.sequences.len(),
+        frames,
         cfg.size,
         secs,
         frames as f64 / secs.max(1e-9),
@@ -358,12 +753,12 @@ pub fn run(args: &SynthArgs) -> Result<()> {
     );
     for s in &manifest.sequences {
         println!(
-            "  {}: {:.0} m, steps {:.2}..{:.2} m/frame, {} primitives",
-            s.name, s.length_m, s.step_min_m, s.step_max_m, s.primitives
+            "  {}: {} frames, {:.0} m, steps {:.2}..{:.2} m/frame, {} primitives",
+            s.name, s.frames, s.length_m, s.step_min_m, s.step_max_m, s.primitives
         );
     }
     if let Some(sample) = &args.sample {
-        writer::write_sample(&args.out, sample, cfg.size)?;
+        writer::write_sample(&args.out, &manifest.sequences[0].name, sample, cfg.size)?;
         println!("sample: {}", sample.display());
     }
     Ok(())

@@ -35,16 +35,44 @@ pub struct Camera {
 }
 
 impl Camera {
-    /// KITTI's left-camera intrinsics scaled to `width x height`: `fx, cx` by `width / 1241` and
-    /// `fy, cy` by `height / 376` (the SfMLearner resize convention, as everywhere in the project).
+    /// KITTI's left-camera intrinsics (P2 of sequences 00-02) scaled to `width x height` (the grid world).
     pub fn kitti_scaled(width: usize, height: usize) -> Self {
-        let sx = width as f64 / KITTI_WIDTH;
-        let sy = height as f64 / KITTI_HEIGHT;
+        Self::scaled(
+            KITTI_FX,
+            KITTI_CX,
+            KITTI_CY,
+            KITTI_WIDTH as usize,
+            KITTI_HEIGHT as usize,
+            width,
+            height,
+        )
+    }
+
+    /// KITTI odometry sequence `seq`'s P2 ([`super::kitti::calib`]) scaled to `width x height`.
+    pub fn kitti_sequence(seq: usize, width: usize, height: usize) -> Self {
+        let (f, cx, cy, w0, h0) = super::kitti::calib(seq);
+        Self::scaled(f, cx, cy, w0, h0, width, height)
+    }
+
+    /// A camera with focal length `f` (px, fx = fy) and centre `(cx, cy)` at `w0 x h0`, resized to
+    /// `width x height` with the project's centre-aligned map (`fogvo_warp::Intrinsics::resized`):
+    /// `fx' = s_x f`, `fy' = s_y f`, `c' = s (c + 1/2) - 1/2`, `s_x = width / w0`, `s_y = height / h0`.
+    pub fn scaled(
+        f: f64,
+        cx: f64,
+        cy: f64,
+        w0: usize,
+        h0: usize,
+        width: usize,
+        height: usize,
+    ) -> Self {
+        let sx = width as f64 / w0 as f64;
+        let sy = height as f64 / h0 as f64;
         Self {
-            fx: KITTI_FX * sx,
-            fy: KITTI_FY * sy,
-            cx: KITTI_CX * sx,
-            cy: KITTI_CY * sy,
+            fx: f * sx,
+            fy: f * sy,
+            cx: fogvo_warp::resized_centre(cx, sx),
+            cy: fogvo_warp::resized_centre(cy, sy),
             width,
             height,
         }
@@ -146,7 +174,7 @@ fn render_with(
             depth[i] = hit.t;
             kind[i] = match hit.surface {
                 Surface::Sky => PixelKind::Sky,
-                Surface::Ground => PixelKind::Ground,
+                Surface::Ground(_) => PixelKind::Ground,
                 Surface::Object(_) => PixelKind::Object,
             };
         }

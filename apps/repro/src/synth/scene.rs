@@ -11,6 +11,7 @@ use rand_chacha::ChaCha8Rng;
 
 use super::geom::Vec3;
 use super::noise::{FastFloor, fbm2, hash2, ifloor, value2, value3};
+pub use super::road::GroundField;
 
 /// Distance between parallel street centrelines (m).
 pub const BLOCK_PITCH: f32 = 60.0;
@@ -33,8 +34,10 @@ const TILE: f32 = 0.6;
 const GROUT: f32 = 0.04;
 /// No object is taller than this (m); rays above it see the sky.
 pub const MAX_OBJECT_HEIGHT: f32 = 26.0;
+/// Largest tree crown radius (m).
+pub const MAX_CROWN_RADIUS: f32 = 2.4;
 /// Side of a traversal grid cell (m).
-const CELL_SIZE: f32 = 4.0;
+pub const CELL_SIZE: f32 = 4.0;
 /// Blocks of scenery generated around the path's bounding box, in each direction.
 const REGION_MARGIN_BLOCKS: i32 = 3;
 /// Rays stop after this camera depth (m); beyond it is ground or sky.
@@ -102,6 +105,18 @@ pub enum Shape {
     },
     /// Sphere.
     Sphere { c: Vec3, r: f32 },
+    /// Box with vertical sides turned about the Y axis: centre `(cx, cz)`, unit local x axis `(ax, az)`
+    /// in X-Z (local z is `(-az, ax)`), half extents `hx, hz`, between heights `y_top < y_bottom`.
+    OBox {
+        cx: f32,
+        cz: f32,
+        ax: f32,
+        az: f32,
+        hx: f32,
+        hz: f32,
+        y_top: f32,
+        y_bottom: f32,
+    },
 }
 
 /// A shape with its material.
@@ -109,6 +124,8 @@ pub enum Shape {
 pub struct Prim {
     pub shape: Shape,
     pub material: Material,
+    /// World Y of the ground under the object (heights in its texture are measured from here).
+    pub base: f32,
 }
 
 /// What a ray hit.
@@ -116,8 +133,9 @@ pub struct Prim {
 pub enum Surface {
     /// Nothing within [`FAR_DEPTH`] below the horizon or above the objects: the sky.
     Sky,
-    /// The ground plane `Y = 0` (road, sidewalk or block interior).
-    Ground,
+    /// The ground (road, sidewalk or block interior): the plane `Y = 0` of the grid world (cell 0) or
+    /// the height-field patch of traversal cell `c` of a world built along a path.
+    Ground(u32),
     /// Primitive number `i` of [`Scene::prims`].
     Object(u32),
 }
@@ -145,6 +163,9 @@ pub struct Scene {
     cells: Vec<Cell>,
     cell_items: Vec<u32>,
     ground_seed: u32,
+    /// The ground of a world built along a driven path (`None`: the grid world's plane `Y = 0`); its
+    /// vertex grid is this scene's traversal grid.
+    field: Option<Box<GroundField>>,
 }
 
 /// One traversal grid cell: the Y of the highest point of its objects (most negative Y; 0 for empty
@@ -156,7 +177,7 @@ struct Cell {
     end: u32,
 }
 
-fn rand_colour(rng: &mut ChaCha8Rng, lo: [f32; 3], hi: [f32; 3]) -> [f32; 3] {
+pub(crate) fn rand_colour(rng: &mut ChaCha8Rng, lo: [f32; 3], hi: [f32; 3]) -> [f32; 3] {
     [
         rng.gen_range(lo[0]..hi[0]),
         rng.gen_range(lo[1]..hi[1]),
@@ -213,12 +234,12 @@ impl Scene {
         Self::from_prims(prims, ground_seed)
     }
 
-    /// Bins primitives into the traversal grid.
+    /// Bins primitives into the traversal grid (the grid world: flat ground `Y = 0`).
     pub fn from_prims(prims: Vec<Prim>, ground_seed: u32) -> Self {
         let mut lo = (f32::INFINITY, f32::INFINITY);
         let mut hi = (f32::NEG_INFINITY, f32::NEG_INFINITY);
-        let bounds: Vec<(f32, f32, f32, f32)> = prims.iter().map(|p| xz_bounds(&p.shape)).collect();
-        for &(x0, z0, x1, z1) in &bounds {
+        for p in &prims {
+            let (x0, z0, x1, z1) = xz_bounds(&p.shape);
             lo = (lo.0.min(x0), lo.1.min(z0));
             hi = (hi.0.max(x1), hi.1.max(z1));
         }
@@ -228,6 +249,30 @@ impl Scene {
         }
         let nx = (((hi.0 - lo.0) / CELL_SIZE).ceil() as i32).max(1);
         let nz = (((hi.1 - lo.1) / CELL_SIZE).ceil() as i32).max(1);
+        Self::build(prims, ground_seed, lo, nx, nz, None)
+    }
+
+    /// A scene over a height-field ground: the traversal grid is the field's vertex grid (cells of
+    /// [`CELL_SIZE`] from `field.origin`); objects outside it are binned into its border cells.
+    pub fn with_field(prims: Vec<Prim>, ground_seed: u32, field: GroundField) -> Self {
+        let (lo, nx, nz) = (field.origin, field.nx, field.nz);
+        Self::build(prims, ground_seed, lo, nx, nz, Some(Box::new(field)))
+    }
+
+    /// The height-field ground, if any.
+    pub fn field(&self) -> Option<&GroundField> {
+        self.field.as_deref()
+    }
+
+    fn build(
+        prims: Vec<Prim>,
+        ground_seed: u32,
+        lo: (f32, f32),
+        nx: i32,
+        nz: i32,
+        field: Option<Box<GroundField>>,
+    ) -> Self {
+        let bounds: Vec<(f32, f32, f32, f32)> = prims.iter().map(|p| xz_bounds(&p.shape)).collect();
         let cell_of = |x: f32, z: f32| -> (i32, i32) {
             (
                 ifloor((x - lo.0) / CELL_SIZE).clamp(0, nx - 1),
@@ -266,7 +311,7 @@ impl Scene {
             }
         }
         let shapes: Vec<Shape> = prims.iter().map(|p| p.shape).collect();
-        let mut cell_top = vec![0.0f32; ncell];
+        let mut cell_top = vec![if field.is_some() { f32::INFINITY } else { 0.0f32 }; ncell];
         for (c, top) in cell_top.iter_mut().enumerate() {
             for &p in &items[counts[c] as usize..counts[c + 1] as usize] {
                 *top = top.min(shape_top(&shapes[p as usize]));
@@ -288,6 +333,7 @@ impl Scene {
                 .collect(),
             cell_items: items,
             ground_seed,
+            field,
         }
     }
 
@@ -296,6 +342,9 @@ impl Scene {
     /// Ground: `t = -o_y / d_y` for `d_y > 0`. Objects: 2-D grid traversal in X-Z, stopping at the first
     /// cell whose exit lies beyond the nearest hit so far, or at the ground / object-ceiling / far limit.
     pub fn trace(&self, o: Vec3, d: Vec3) -> Hit {
+        if let Some(field) = &self.field {
+            return self.trace_field(field, o, d);
+        }
         let mut t_end = FAR_DEPTH;
         let mut ground = false;
         if d.y > 1e-9 {
@@ -380,11 +429,121 @@ impl Scene {
             },
             None if ground => Hit {
                 t: t_end,
-                surface: Surface::Ground,
+                surface: Surface::Ground(0),
                 point: o + d * t_end,
                 normal: Vec3::new(0.0, -1.0, 0.0),
             },
             None => Hit {
+                t: f32::INFINITY,
+                surface: Surface::Sky,
+                point: o,
+                normal: Vec3::default(),
+            },
+        }
+    }
+
+    /// [`Scene::trace`] over a height-field ground: one 2-D traversal of the grid tests, cell by cell,
+    /// the cell's objects and its bilinear ground patch (solved exactly, [`GroundField::patch_hit`]);
+    /// beyond the grid the ground is the plane `Y = field.far_y` (the field's border height).
+    fn trace_field(&self, field: &GroundField, o: Vec3, d: Vec3) -> Hit {
+        let mut t_end = FAR_DEPTH;
+        if d.y < -1e-9 {
+            t_end = t_end.min((field.ceiling - o.y) / d.y);
+        }
+        let mut best_t = t_end;
+        let mut best: Option<Surface> = None;
+        let safe = |v: f32| {
+            if v.abs() < 1e-12 {
+                1e-12f32.copysign(v)
+            } else {
+                v
+            }
+        };
+        let inv = Vec3::new(1.0 / safe(d.x), 1.0 / safe(d.y), 1.0 / safe(d.z));
+        let gx = (o.x - self.origin_x) / CELL_SIZE;
+        let gz = (o.z - self.origin_z) / CELL_SIZE;
+        let mut ix = ifloor(gx);
+        let mut iz = ifloor(gz);
+        let mut t_enter = 0.0f32;
+        if ix >= 0 && iz >= 0 && ix < self.nx && iz < self.nz {
+            let step_x = if d.x >= 0.0 { 1 } else { -1 };
+            let step_z = if d.z >= 0.0 { 1 } else { -1 };
+            let dtx = (CELL_SIZE * inv.x).abs();
+            let dtz = (CELL_SIZE * inv.z).abs();
+            let bx = self.origin_x + (ix + i32::from(step_x > 0)) as f32 * CELL_SIZE;
+            let bz = self.origin_z + (iz + i32::from(step_z > 0)) as f32 * CELL_SIZE;
+            let mut tnx = (bx - o.x) * inv.x;
+            let mut tnz = (bz - o.z) * inv.z;
+            let down = d.y > 0.0;
+            loop {
+                let cell = (iz * self.nx + ix) as usize;
+                let t_exit = fmin(tnx, tnz);
+                let y_low = o.y + if down { t_exit } else { t_enter } * d.y;
+                let c = self.cells[cell];
+                if y_low >= c.top {
+                    for &p in &self.cell_items[c.start as usize..c.end as usize] {
+                        if let Some(t) = hit_t(&self.shapes[p as usize], o, d, inv, best_t) {
+                            best_t = t;
+                            best = Some(Surface::Object(p));
+                        }
+                    }
+                }
+                let t_hi = fmin(t_exit, best_t);
+                let y_max = o.y + if down { t_hi } else { t_enter } * d.y;
+                if y_max >= field.cell_min[cell]
+                    && let Some(t) = field.patch_hit(ix, iz, o, d, t_enter, t_hi)
+                {
+                    best_t = t;
+                    best = Some(Surface::Ground(cell as u32));
+                }
+                if best.is_some() && best_t <= t_exit || t_exit >= t_end {
+                    break;
+                }
+                t_enter = t_exit;
+                if tnx < tnz {
+                    ix += step_x;
+                    tnx += dtx;
+                    if ix < 0 || ix >= self.nx {
+                        break;
+                    }
+                } else {
+                    iz += step_z;
+                    tnz += dtz;
+                    if iz < 0 || iz >= self.nz {
+                        break;
+                    }
+                }
+            }
+        }
+        if best.is_none() && d.y > 1e-9 {
+            // Beyond the grid: the plane at the border height.
+            let t = (field.far_y - o.y) / d.y;
+            if t >= t_enter && t < best_t {
+                best_t = t;
+                best = Some(Surface::Ground(u32::MAX));
+            }
+        }
+        match best {
+            Some(Surface::Object(p)) => {
+                let n = intersect(&self.shapes[p as usize], o, d, inv, f32::INFINITY)
+                    .map_or(Vec3::new(0.0, -1.0, 0.0), |(_, n)| n);
+                Hit {
+                    t: best_t,
+                    surface: Surface::Object(p),
+                    point: o + d * best_t,
+                    normal: n,
+                }
+            }
+            Some(Surface::Ground(c)) => {
+                let point = o + d * best_t;
+                Hit {
+                    t: best_t,
+                    surface: Surface::Ground(c),
+                    point,
+                    normal: field.normal(c, point),
+                }
+            }
+            _ => Hit {
                 t: f32::INFINITY,
                 surface: Surface::Sky,
                 point: o,
@@ -404,7 +563,11 @@ impl Scene {
                 point: o,
                 normal: Vec3::default(),
             }),
-            Surface::Ground => (d.y > 1e-9).then(|| {
+            Surface::Ground(c) => {
+                if let Some(field) = &self.field {
+                    return field.hit_cell(c, o, d);
+                }
+                (d.y > 1e-9).then(|| {
                 let t = -o.y / d.y;
                 Hit {
                     t,
@@ -412,7 +575,8 @@ impl Scene {
                     point: o + d * t,
                     normal: Vec3::new(0.0, -1.0, 0.0),
                 }
-            }),
+            })
+            }
             Surface::Object(p) => {
                 let safe = |v: f32| {
                     if v.abs() < 1e-12 {
@@ -436,7 +600,18 @@ impl Scene {
     pub fn colour(&self, hit: &Hit, d: Vec3) -> [f32; 3] {
         let albedo = match hit.surface {
             Surface::Sky => return sky(d),
-            Surface::Ground => ground_albedo(hit.point.x, hit.point.z, self.ground_seed),
+            Surface::Ground(_) => match &self.field {
+                None => {
+                    let (along, lat, crossing) = street_coords(hit.point.x, hit.point.z);
+                    ground_albedo(along, lat, crossing, hit.point.x, hit.point.z, self.ground_seed)
+                }
+                Some(f) => match f.roads.street_coords(hit.point.x, hit.point.z) {
+                    Some((along, lat, crossing)) => {
+                        ground_albedo(along, lat, crossing, hit.point.x, hit.point.z, self.ground_seed)
+                    }
+                    None => block_albedo(hit.point.x, hit.point.z, self.ground_seed),
+                },
+            },
             Surface::Object(p) => {
                 let prim = &self.prims[p as usize];
                 object_albedo(prim, hit.point, hit.normal)
@@ -469,6 +644,7 @@ fn shape_top(s: &Shape) -> f32 {
         Shape::Cuboid { min, .. } => min.y,
         Shape::Cylinder { y_top, .. } => y_top,
         Shape::Sphere { c, r } => c.y - r,
+        Shape::OBox { y_top, .. } => y_top,
     }
 }
 
@@ -478,6 +654,13 @@ fn xz_bounds(s: &Shape) -> (f32, f32, f32, f32) {
         Shape::Cuboid { min, max } => (min.x, min.z, max.x, max.z),
         Shape::Cylinder { cx, cz, r, .. } => (cx - r, cz - r, cx + r, cz + r),
         Shape::Sphere { c, r } => (c.x - r, c.z - r, c.x + r, c.z + r),
+        Shape::OBox {
+            cx, cz, ax, az, hx, hz, ..
+        } => {
+            let ex = hx * ax.abs() + hz * az.abs();
+            let ez = hx * az.abs() + hz * ax.abs();
+            (cx - ex, cz - ez, cx + ex, cz + ez)
+        }
     }
 }
 
@@ -519,6 +702,22 @@ fn hit_t(s: &Shape, o: Vec3, d: Vec3, inv: Vec3, t_max: f32) -> Option<f32> {
             let y = o.y + t * d.y;
             (y >= y_top && y <= y_bottom).then_some(t)
         }
+        Shape::OBox {
+            cx,
+            cz,
+            ax,
+            az,
+            hx,
+            hz,
+            y_top,
+            y_bottom,
+        } => {
+            let (t0x, t1x, t0z, t1z, _, _) = obox_slabs(cx, cz, ax, az, hx, hz, o, d);
+            let (t0y, t1y) = ((y_top - o.y) * inv.y, (y_bottom - o.y) * inv.y);
+            let tn = fmax(fmax(fmin(t0x, t1x), fmin(t0y, t1y)), fmin(t0z, t1z));
+            let tf = fmin(fmin(fmax(t0x, t1x), fmax(t0y, t1y)), fmax(t0z, t1z));
+            (tn <= tf && tn > T_EPS && tn < t_max).then_some(tn)
+        }
         Shape::Sphere { c, r } => {
             let oc = o - c;
             let a = d.dot(d);
@@ -532,6 +731,41 @@ fn hit_t(s: &Shape, o: Vec3, d: Vec3, inv: Vec3, t_max: f32) -> Option<f32> {
             (t > T_EPS && t < t_max).then_some(t)
         }
     }
+}
+
+/// The local x and z slab entry/exit parameters of an oriented box for the ray `o + t d`, and the
+/// ray direction's local x and z components: local `x = (p - c) . a`, `z = (p - c) . (-a_z, a_x)`.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn obox_slabs(
+    cx: f32,
+    cz: f32,
+    ax: f32,
+    az: f32,
+    hx: f32,
+    hz: f32,
+    o: Vec3,
+    d: Vec3,
+) -> (f32, f32, f32, f32, f32, f32) {
+    let (px, pz) = (o.x - cx, o.z - cz);
+    let (ox, oz) = (px * ax + pz * az, pz * ax - px * az);
+    let (dx, dz) = (d.x * ax + d.z * az, d.z * ax - d.x * az);
+    let safe = |v: f32| {
+        if v.abs() < 1e-12 {
+            1e-12f32.copysign(v)
+        } else {
+            v
+        }
+    };
+    let (ix, iz) = (1.0 / safe(dx), 1.0 / safe(dz));
+    (
+        (-hx - ox) * ix,
+        (hx - ox) * ix,
+        (-hz - oz) * iz,
+        (hz - oz) * iz,
+        dx,
+        dz,
+    )
 }
 
 /// Ray-shape intersection nearer than `t_max`: `(t, outward unit normal)`. The ray parameter is
@@ -559,6 +793,27 @@ fn intersect(s: &Shape, o: Vec3, d: Vec3, inv: Vec3, t_max: f32) -> Option<(f32,
             )
         }
         Shape::Sphere { c, r } => ((o - c) + d * t) * (1.0 / r),
+        Shape::OBox {
+            cx,
+            cz,
+            ax,
+            az,
+            hx,
+            hz,
+            y_top,
+            y_bottom,
+        } => {
+            let (t0x, t1x, _, _, dx, dz) = obox_slabs(cx, cz, ax, az, hx, hz, o, d);
+            if t == fmin(t0x, t1x) {
+                let s = -dx.signum();
+                Vec3::new(s * ax, 0.0, s * az)
+            } else if t == fmin((y_top - o.y) * inv.y, (y_bottom - o.y) * inv.y) {
+                Vec3::new(0.0, -d.y.signum(), 0.0)
+            } else {
+                let s = -dz.signum();
+                Vec3::new(-s * az, 0.0, s * ax)
+            }
+        }
     };
     Some((t, n))
 }
@@ -589,9 +844,10 @@ fn street_coords(x: f32, z: f32) -> (f32, f32, bool) {
     }
 }
 
-/// Albedo of the ground: asphalt with lane markings, curbs, paved sidewalks, grass and gravel in blocks.
-fn ground_albedo(x: f32, z: f32, seed: u32) -> [f32; 3] {
-    let (along, lat, crossing) = street_coords(x, z);
+/// Albedo of the ground at `(x, z)` with street coordinates `(along, lat)` (m along and across the
+/// nearest street centreline; `crossing`: where carriageways cross, no markings): asphalt with lane
+/// markings, curbs, paved sidewalks, grass and gravel beyond.
+pub(crate) fn ground_albedo(along: f32, lat: f32, crossing: bool, x: f32, z: f32, seed: u32) -> [f32; 3] {
     let a = lat.abs();
     if a < ROAD_HALF_WIDTH - CURB_WIDTH {
         // Asphalt: coarse patches and fine grain.
@@ -625,7 +881,13 @@ fn ground_albedo(x: f32, z: f32, seed: u32) -> [f32; 3] {
         };
         [g * 1.02, g, g * 0.94]
     } else {
-        // Block interior: grass with dirt patches.
+        block_albedo(x, z, seed)
+    }
+}
+
+/// Albedo of a block interior: grass with dirt patches.
+pub(crate) fn block_albedo(x: f32, z: f32, seed: u32) -> [f32; 3] {
+    {
         let n = value2(x * 0.5, z * 0.5, seed ^ 7);
         let f = value2(x * 7.0, z * 7.0, seed ^ 8);
         let grass = [0.22 + 0.12 * f, 0.38 + 0.16 * f, 0.14 + 0.06 * f];
@@ -645,7 +907,7 @@ fn scale3(c: [f32; 3], s: f32) -> [f32; 3] {
 
 /// Albedo of an object surface at world point `p` with normal `n`.
 fn object_albedo(prim: &Prim, p: Vec3, n: Vec3) -> [f32; 3] {
-    let height = -p.y; // metres above the ground
+    let height = prim.base - p.y; // metres above the ground under the object
     // Horizontal surface coordinate: along the face for vertical faces.
     let h = if n.x.abs() > 0.5 { p.z } else { p.x };
     match prim.material {
@@ -807,49 +1069,70 @@ fn add_block(prims: &mut Vec<Prim>, bi: i32, bj: i32, rng: &mut ChaCha8Rng) {
                     Vec3::new(x1 - setback, 0.0, s + w),
                 ),
             };
-            let wall = WALL_PALETTE[rng.gen_range(0..WALL_PALETTE.len())];
-            let jitter = rng.gen_range(0.85..1.1f32);
-            let style = match rng.gen_range(0..3) {
-                0 => FacadeStyle::Plaster,
-                1 => FacadeStyle::Brick,
-                _ => FacadeStyle::Panels,
-            };
             prims.push(Prim {
                 shape: Shape::Cuboid { min, max },
-                material: Material::Facade {
-                    wall: scale3(wall, jitter),
-                    window: rand_colour(rng, [0.12, 0.15, 0.2], [0.25, 0.3, 0.4]),
-                    inv_storey: 1.0 / rng.gen_range(2.8..3.6f32),
-                    inv_pitch: 1.0 / rng.gen_range(2.2..3.8f32),
-                    win_w: rng.gen_range(0.35..0.7),
-                    win_h: rng.gen_range(0.4..0.65),
-                    style,
-                    seed: rng.r#gen(),
-                },
+                base: 0.0,
+                material: facade_material(rng),
             });
             s += w;
         }
     }
 }
 
+/// A random facade material (wall colour and texture, window grid).
+pub(crate) fn facade_material(rng: &mut ChaCha8Rng) -> Material {
+    let wall = WALL_PALETTE[rng.gen_range(0..WALL_PALETTE.len())];
+    let jitter = rng.gen_range(0.85..1.1f32);
+    let style = match rng.gen_range(0..3) {
+        0 => FacadeStyle::Plaster,
+        1 => FacadeStyle::Brick,
+        _ => FacadeStyle::Panels,
+    };
+    Material::Facade {
+        wall: scale3(wall, jitter),
+        window: rand_colour(rng, [0.12, 0.15, 0.2], [0.25, 0.3, 0.4]),
+        inv_storey: 1.0 / rng.gen_range(2.8..3.6f32),
+        inv_pitch: 1.0 / rng.gen_range(2.2..3.8f32),
+        win_w: rng.gen_range(0.35..0.7),
+        win_h: rng.gen_range(0.4..0.65),
+        style,
+        seed: rng.r#gen(),
+    }
+}
+
 fn add_tree(prims: &mut Vec<Prim>, cx: f32, cz: f32, rng: &mut ChaCha8Rng) {
+    add_tree_at(prims, cx, cz, 0.0, 0.0, rng);
+}
+
+/// A tree (bark cylinder and a spherical crown) standing on ground `Y = base` at `(cx, cz)`, its trunk
+/// reaching `sink` metres below the ground; crown radius 1.3-2.4 m (the largest, [`MAX_CROWN_RADIUS`]).
+pub(crate) fn add_tree_at(
+    prims: &mut Vec<Prim>,
+    cx: f32,
+    cz: f32,
+    base: f32,
+    sink: f32,
+    rng: &mut ChaCha8Rng,
+) {
     let trunk_h = rng.gen_range(2.2..3.5f32);
-    let crown_r = rng.gen_range(1.3..2.4f32);
+    let crown_r = rng.gen_range(1.3..MAX_CROWN_RADIUS);
     prims.push(Prim {
         shape: Shape::Cylinder {
             cx,
             cz,
             r: rng.gen_range(0.15..0.3),
-            y_top: -(trunk_h + crown_r * 0.5),
-            y_bottom: 0.0,
+            y_top: base - (trunk_h + crown_r * 0.5),
+            y_bottom: base + sink,
         },
+        base,
         material: Material::Bark { seed: rng.r#gen() },
     });
     prims.push(Prim {
         shape: Shape::Sphere {
-            c: Vec3::new(cx, -(trunk_h + crown_r * 0.8), cz),
+            c: Vec3::new(cx, base - (trunk_h + crown_r * 0.8), cz),
             r: crown_r,
         },
+        base,
         material: Material::Foliage {
             tint: rand_colour(rng, [0.15, 0.32, 0.08], [0.3, 0.5, 0.2]),
             seed: rng.r#gen(),
@@ -901,6 +1184,7 @@ fn add_street_furniture(
                     y_top: -h,
                     y_bottom: 0.0,
                 },
+                base: 0.0,
                 material: Material::Pole,
             });
             a += rng.gen_range(18.0..30.0);
@@ -944,10 +1228,12 @@ fn add_car(
             -0.32,
             0.0,
         ),
+        base: 0.0,
         material: Material::Tyre,
     });
     prims.push(Prim {
         shape: footprint(a, a + len, lat - half_w, lat + half_w, -1.0, -0.3),
+        base: 0.0,
         material: Material::CarBody { paint, seed },
     });
     let c0 = a + len * 0.25;
@@ -960,6 +1246,7 @@ fn add_car(
             -1.48,
             -1.0,
         ),
+        base: 0.0,
         material: Material::CarCabin { paint, seed },
     });
 }

@@ -93,7 +93,7 @@ fn rendering_is_deterministic_and_seed_dependent() {
         Vec3::new(0.0, -CAMERA_HEIGHT, 0.0),
         Vec3::new(0.0, 0.0, 1.0),
     );
-    assert!(!matches!(hit.surface, scene::Surface::Ground));
+    assert!(!matches!(hit.surface, scene::Surface::Ground(_)));
 }
 
 /// Camera-from-camera transform `T_src_tgt = inv(P_src) P_tgt` of two KITTI poses, as a (1, 4, 4) tensor.
@@ -236,7 +236,7 @@ fn world_is_written_in_kitti_layout_and_resumes() {
     let err = generate_world(&other, dir.path(), false)
         .unwrap_err()
         .to_string();
-    assert!(err.contains("manifest.json"), "{err}");
+    assert!(err.contains(SETTINGS) && err.contains("seed: 9 there, 10 requested"), "{err}");
     // Fog darkens contrast: the foggy image differs from the clear one.
     assert_ne!(
         std::fs::read(seq.join("image_2/000000.png")).unwrap(),

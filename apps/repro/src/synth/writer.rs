@@ -5,21 +5,18 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use fogvo_haze::{FogParams, IlluminationChange, PlanarRgb, Plane, frame_seed, synthesize_fog};
+use fogvo_haze::{FogParams, PlanarRgb, Plane, synthesize_fog};
 use image::ImageEncoder;
 use image::codecs::png::{CompressionType, FilterType, PngEncoder};
 
 use super::path::CameraPath;
 use super::render::{Camera, render};
-use super::scene::Scene;
-use super::{FRAME_PERIOD, ImageSize, SKY_FOG_DEPTH, STEREO_BASELINE, WorldConfig};
+use super::{
+    Drive, FRAME_PERIOD, ImageSize, SKY_FOG_DEPTH, STEREO_BASELINE, SequenceWorld, SynthConfig, kitti,
+};
 
 /// KITTI depth PNG scale: stored value = metres x 256.
 pub const DEPTH_PNG_SCALE: f32 = 256.0;
-/// What the manifest says about the illumination changes.
-pub const ILLUMINATION_DESCRIPTION: &str = "fogvo_haze::IlluminationChange::default() (global gain U[0.8, 1.2] x \
-     (1 + 0.15 n(x, y)), smooth noise on a 96 px scale) applied to the clear render before fog, seed = \
-     frame_seed(seed ^ (sequence << 32), frame)";
 
 /// The manifest's fog description.
 pub fn fog_description(beta: f64) -> String {
@@ -160,7 +157,7 @@ pub fn write_sequence_files(
     out: &Path,
     seq: &str,
     cam: &Camera,
-    path: &CameraPath,
+    drive: &Drive,
     right: bool,
 ) -> Result<()> {
     let dir = out.join("sequences").join(seq);
@@ -191,14 +188,23 @@ pub fn write_sequence_files(
               1.000000000000e+00 0.000000000000e+00 0.000000000000e+00 0.000000000000e+00";
     let calib = format!("P0: {left}\nP1: {right}\nP2: {left}\nP3: {right}\nTr: {tr}\n");
     write_atomic(&dir.join("calib.txt"), calib.as_bytes())?;
-    let times: String = (0..path.frames())
-        .map(|k| sci(k as f64 * FRAME_PERIOD, 6) + "\n")
-        .collect();
+    let (times, poses): (String, String) = match drive {
+        Drive::Grid(path) => (
+            (0..path.frames())
+                .map(|k| sci(k as f64 * FRAME_PERIOD, 6) + "\n")
+                .collect(),
+            kitti_poses(path)
+                .iter()
+                .map(|m| fmt_row(m) + "\n")
+                .collect(),
+        ),
+        // KITTI's own lines, verbatim: the written poses and times are the ground truth.
+        Drive::Kitti(t) => (
+            kitti::first_lines(kitti::TIMES_TXT[t.seq], t.frames()).to_string(),
+            kitti::first_lines(kitti::POSES_TXT[t.seq], t.frames()).to_string(),
+        ),
+    };
     write_atomic(&dir.join("times.txt"), times.as_bytes())?;
-    let poses: String = kitti_poses(path)
-        .iter()
-        .map(|m| fmt_row(m) + "\n")
-        .collect();
     write_atomic(&poses_dir.join(format!("{seq}.txt")), poses.as_bytes())
 }
 
@@ -206,16 +212,13 @@ pub fn write_sequence_files(
 pub fn degrade(
     clear: PlanarRgb,
     depth: &[f32],
-    cam: &Camera,
-    cfg: &WorldConfig,
-    seed: u64,
+    w: &SequenceWorld,
+    beta: f64,
+    k: usize,
 ) -> Result<(PlanarRgb, PlanarRgb)> {
-    let lit = if cfg.illumination {
-        IlluminationChange::default().apply(&clear, seed)?
-    } else {
-        clear
-    };
-    if cfg.beta == 0.0 {
+    let cam = &w.cam;
+    let lit = w.illum.apply(clear, k)?;
+    if beta == 0.0 {
         return Ok((lit.clone(), lit));
     }
     let fog_depth: Vec<f32> = depth
@@ -227,23 +230,20 @@ pub fn degrade(
         &lit,
         &depth,
         &cam.intrinsics(),
-        &FogParams::new(cfg.beta as f32),
+        &FogParams::new(beta as f32),
     )?;
     Ok((lit, fog.foggy))
 }
 
 /// Renders, degrades and writes frame `k` of sequence `seq` (skipped when all its files exist).
-#[allow(clippy::too_many_arguments)]
 pub fn write_frame(
     out: &Path,
     seq: &str,
-    scene: &Scene,
-    path: &CameraPath,
-    cam: &Camera,
-    cfg: &WorldConfig,
-    seq_index: usize,
+    w: &SequenceWorld,
+    cfg: &SynthConfig,
     k: usize,
 ) -> Result<()> {
+    let (scene, cam) = (&w.scene, &w.cam);
     let dir = out.join("sequences").join(seq);
     let name = frame_name(k);
     let mut targets = vec![
@@ -257,11 +257,10 @@ pub fn write_frame(
     if targets.iter().all(|p| p.exists()) {
         return Ok(());
     }
-    let seed = frame_seed(cfg.seed ^ ((seq_index as u64) << 32), k as u64);
-    let pose = path.pose(k);
+    let pose = w.drive.pose(k);
     let frame = render(scene, cam, &pose);
     let clear = PlanarRgb::new(frame.width, frame.height, frame.rgb)?;
-    let (lit, foggy) = degrade(clear, &frame.depth, cam, cfg, seed)?;
+    let (lit, foggy) = degrade(clear, &frame.depth, w, cfg.beta, k)?;
     write_atomic(&targets[0], &rgb_png(&foggy)?)?;
     write_atomic(&targets[1], &rgb_png(&lit)?)?;
     write_atomic(
@@ -271,7 +270,7 @@ pub fn write_frame(
     if cfg.right {
         let right = render(scene, cam, &pose.shifted_right(STEREO_BASELINE as f32));
         let clear = PlanarRgb::new(right.width, right.height, right.rgb)?;
-        let (_, foggy) = degrade(clear, &right.depth, cam, cfg, seed)?;
+        let (_, foggy) = degrade(clear, &right.depth, w, cfg.beta, k)?;
         write_atomic(&targets[3], &rgb_png(&foggy)?)?;
     }
     Ok(())
@@ -290,9 +289,9 @@ fn depth_colour(x: f32) -> [u8; 3] {
     [(r * 255.0) as u8, (g * 255.0) as u8, (b * 255.0) as u8]
 }
 
-/// The README picture: clear, foggy and colour-mapped depth of frame 0 of sequence 00, stacked.
-pub fn write_sample(world: &Path, out: &Path, size: ImageSize) -> Result<()> {
-    let dir = world.join("sequences").join("00");
+/// The README picture: clear, foggy and colour-mapped depth of frame 0 of sequence `seq`, stacked.
+pub fn write_sample(world: &Path, seq: &str, out: &Path, size: ImageSize) -> Result<()> {
+    let dir = world.join("sequences").join(seq);
     let name = frame_name(0);
     let load_rgb = |sub: &str| -> Result<image::RgbImage> {
         let p = dir.join(sub).join(&name);
