@@ -3,7 +3,9 @@
 //! Table 1 (depth, cap 50 m, seven metrics) and Table 3 (snippet ATE on 09 and 10, mean +- std) list
 //! the five ablation variants in the paper's row order; a variant that failed is shown as failed.
 //! Tables 2 and 4 print the complete method measured here beside the rows the paper reports for
-//! SfMLearner, Vid2Depth, GeoNet and Zhan et al., which are quoted from the paper and were not run here.
+//! SfMLearner, Vid2Depth, GeoNet and Zhan et al., which are quoted from the paper and were not run here,
+//! and the comparison presets trained here ([`COMPARISON_ROWS`]: SfMLearner and Monodepth2 as
+//! configurations of the same trainer), marked "measured here".
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -199,6 +201,17 @@ pub const PAPER_TABLE4: [QuotedPose; 5] = [
 /// Marker on every quoted row.
 pub const QUOTED: &str = "quoted from the paper, not run here";
 
+/// The comparison presets, configurations of the same trainer measured here (`configs/<name>.toml`):
+/// (config name, label). Their rows go in Tables 2 and 4, marked as measured, next to the quoted ones.
+pub const COMPARISON_ROWS: [(&str, &str); 2] = [
+    ("sfmlearner", "SfMLearner [16]"),
+    ("monodepth2", "Monodepth2 (Godard et al., ICCV 2019)"),
+];
+
+fn comparison_label(variant: &str) -> Option<&'static str> {
+    COMPARISON_ROWS.iter().find(|(k, _)| *k == variant).map(|(_, l)| *l)
+}
+
 /// Label of a variant in the paper's words (the config name when it is not one of the five).
 pub fn label(variant: &str) -> String {
     ABLATION_ROWS
@@ -269,13 +282,16 @@ pub fn tables_markdown(inp: &TableInputs) -> String {
     let ordered: Vec<&VariantResult> = {
         let mut rows: Vec<&VariantResult> =
             ABLATION_ROWS.iter().filter_map(|(k, _)| find(k)).collect();
-        rows.extend(
-            inp.results
-                .iter()
-                .filter(|r| !ABLATION_ROWS.iter().any(|(k, _)| *k == r.variant)),
-        );
+        rows.extend(inp.results.iter().filter(|r| {
+            !ABLATION_ROWS.iter().any(|(k, _)| *k == r.variant)
+                && comparison_label(&r.variant).is_none()
+        }));
         rows
     };
+    let comparisons: Vec<(&str, &VariantResult)> = COMPARISON_ROWS
+        .iter()
+        .filter_map(|(k, l)| find(k).map(|r| (*l, r)))
+        .collect();
     let _ = writeln!(md, "# Tables 1-4 (measured here)\n\n{}\n", inp.context);
     let _ = writeln!(
         md,
@@ -316,6 +332,14 @@ pub fn tables_markdown(inp: &TableInputs) -> String {
             "| {} ({QUOTED}) | 50m | {} |",
             q.method,
             cells.join(" | ")
+        );
+    }
+    for (l, r) in &comparisons {
+        let _ = writeln!(
+            md,
+            "| {l} (measured here, configs/{}.toml) | {cap} | {} |",
+            r.variant,
+            depth_cells(&r.depth)
         );
     }
     match find("complete") {
@@ -384,6 +408,15 @@ pub fn tables_markdown(inp: &TableInputs) -> String {
             md,
             "| {} ({QUOTED}) | {:.3} ± {:.3} | {:.3} ± {:.3} |",
             q.method, q.seq09.0, q.seq09.1, q.seq10.0, q.seq10.1
+        );
+    }
+    for (l, r) in &comparisons {
+        let cells: Vec<String> = ["09", "10"].iter().map(|s| pose_cell(&r.pose, s)).collect();
+        let _ = writeln!(
+            md,
+            "| {l} (measured here, configs/{}.toml) | {} |",
+            r.variant,
+            cells.join(" | ")
         );
     }
     let row = match find("complete") {
@@ -532,6 +565,41 @@ mod tests {
             },
             count: 3,
         }
+    }
+
+    #[test]
+    fn comparison_presets_are_measured_rows_of_tables_2_and_4_only() {
+        let pose = BTreeMap::from([(
+            "09".to_string(),
+            AteScore {
+                mean: 0.0211,
+                std: 0.0101,
+                count: 5,
+            },
+        )]);
+        let inp = TableInputs {
+            context: "test".into(),
+            cap: 50.0,
+            sequences: vec!["09".into()],
+            results: vec![VariantResult {
+                variant: "monodepth2".into(),
+                depth: Outcome::Ok(scores(0.222)),
+                pose: Outcome::Ok(pose),
+                trajectory: BTreeMap::new(),
+            }],
+            extra: vec![],
+        };
+        let md = tables_markdown(&inp);
+        let t2 = md.split("## Table 2").nth(1).unwrap().split("## Table 3").next().unwrap();
+        assert!(
+            t2.contains("| Monodepth2 (Godard et al., ICCV 2019) (measured here, configs/monodepth2.toml) | 50m | 0.222 |"),
+            "{t2}"
+        );
+        let t4 = md.split("## Table 4").nth(1).unwrap();
+        assert!(t4.contains("(measured here, configs/monodepth2.toml) | 0.0211 ± 0.0101 | not evaluated |"), "{t4}");
+        let t1 = md.split("## Table 2").next().unwrap();
+        let t3 = md.split("## Table 3").nth(1).unwrap().split("## Table 4").next().unwrap();
+        assert!(!t1.contains("0.222") && !t3.contains("0.0211"), "not an ablation row");
     }
 
     #[test]
