@@ -8,22 +8,24 @@ VENV := .venv
 VPY := $(VENV)/bin/python
 TORCH_VERSION := 2.11.0
 TORCHVISION_VERSION := 0.26.0
-STAMP := $(VENV)/.fogvo-torch-$(TORCH_VERSION)
+# The stamp names what the venv holds: a new name makes existing venvs install what was added.
+STAMP := $(VENV)/.fogvo-torch-$(TORCH_VERSION)-onnx
 
-.PHONY: all setup build test lint fmt bench demo reproduce-synthetic clean
+.PHONY: all setup build test examples publish-check lint fmt bench demo reproduce-synthetic clean
 
 all: build
 
 setup: $(STAMP) libtorch/lib
 
-# Creates the venv and installs the pinned torch (and torchvision, used by the parity tests) only if missing.
+# Creates the venv and installs the pinned torch (and torchvision, used by the parity tests) only if missing,
+# with onnx, onnxscript and onnxruntime for `repro export` (torch.onnx's exporter and the ONNX Runtime check).
 $(STAMP):
 	@test -x $(VPY) || $(PYTHON) -m venv $(VENV)
-	@if $(VPY) -c "import torch, torchvision, numpy, safetensors, sys; sys.exit(0 if torch.__version__.split('+')[0] == '$(TORCH_VERSION)' and torchvision.__version__.split('+')[0] == '$(TORCHVISION_VERSION)' else 1)" 2>/dev/null; then \
+	@if $(VPY) -c "import torch, torchvision, numpy, safetensors, onnx, onnxscript, onnxruntime, sys; sys.exit(0 if torch.__version__.split('+')[0] == '$(TORCH_VERSION)' and torchvision.__version__.split('+')[0] == '$(TORCHVISION_VERSION)' else 1)" 2>/dev/null; then \
 		echo "torch $(TORCH_VERSION) already in $(VENV)"; \
 	else \
 		echo "installing torch==$(TORCH_VERSION) torchvision==$(TORCHVISION_VERSION) into $(VENV) (a few GB, once)"; \
-		$(VPY) -m pip install --disable-pip-version-check --quiet torch==$(TORCH_VERSION) torchvision==$(TORCHVISION_VERSION) numpy safetensors; \
+		$(VPY) -m pip install --disable-pip-version-check --quiet torch==$(TORCH_VERSION) torchvision==$(TORCHVISION_VERSION) numpy safetensors onnx onnxscript onnxruntime; \
 	fi
 	@touch $@
 
@@ -31,15 +33,36 @@ libtorch/lib: $(STAMP)
 	@ln -sfn "$$($(VPY) -c 'import os, torch; print(os.path.relpath(os.path.dirname(torch.__file__)))')" libtorch
 	@test -d libtorch/lib && echo "libtorch -> $$(readlink libtorch)"
 
+# fogvo-metrics' `cli` feature (off by default for library users) builds the fogvo-eval binary.
 build: setup
-	$(CARGO) build --release --bins
+	$(CARGO) build --release --bins --features fogvo-metrics/cli
 
 # Doc-test binaries are linked by rustdoc in a temporary folder, where the $$ORIGIN RUNPATH of
 # .cargo/config.toml cannot reach ./libtorch: give them an absolute one (rustdoc flags do not rebuild anything).
 DOC_RPATH := -C link-arg=-Wl,-rpath,$(CURDIR)/libtorch/lib
 
+# `cargo test` also builds every crate's examples (target/release/examples/); running them takes about 20 s
+# (mostly loading libtorch, four times), so `make test` runs them too.
+EXAMPLES := reconstruct_kitti loss_terms fog_frame depth_from_safetensors score_trajectory
+
 test: setup
 	RUSTDOCFLAGS="$(DOC_RPATH)" $(CARGO) test --workspace --release
+	@$(MAKE) --no-print-directory run-examples
+
+# `make examples`: builds and runs one example per crate (crates/*/examples/).
+examples: setup
+	$(CARGO) build --release --workspace --examples
+	@$(MAKE) --no-print-directory run-examples
+
+.PHONY: run-examples
+run-examples:
+	@set -e; for e in $(EXAMPLES); do echo "== example $$e"; ./target/release/examples/$$e; done
+
+# `make publish-check`: packages the five library crates as crates.io would take them and builds each
+# from its package alone (`cargo publish --workspace --dry-run`: siblings resolve from the packages made
+# in the same run, so the crates need not be on crates.io yet; repro and the tests are publish = false).
+publish-check: setup
+	$(CARGO) publish --workspace --dry-run --allow-dirty
 
 lint: setup
 	$(CARGO) fmt --all --check

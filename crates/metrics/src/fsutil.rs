@@ -12,7 +12,7 @@ static TMP_COUNTER: AtomicU64 = AtomicU64::new(0);
 /// Writes `bytes` to `path` atomically: the data go to a temporary file next to `path`
 /// (`.NAME.tmp-PID-N`) which is then renamed over `path`, so a reader never sees a partial file and a
 /// failed write leaves no output behind.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     let name = path
         .file_name()
         .ok_or_else(|| MetricsError::InvalidArgument {

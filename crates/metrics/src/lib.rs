@@ -8,7 +8,7 @@
 //! * [`odometry`]: full-trajectory metrics with kitti-odom-eval's definitions and alignments
 //!   (`scale`, `scale_7dof`, `7dof`, `6dof`): t_err (%), r_err (deg/100 m), ATE (m), RPE (m, deg).
 //! * [`snippets`]: SfMLearner ground-truth pose snippets of any length and the snippet ATE.
-//! * `cli` (feature `cli`): the `eval-traj`, `snippets`, `eval-snippets` and `eval-depth` subcommands shared by
+//! * `cli` (feature `cli`, off by default): the `eval-traj`, `snippets`, `eval-snippets` and `eval-depth` subcommands shared by
 //!   the `fogvo-eval` binary and `repro`.
 //!
 //! Everything is `f64` on the CPU (nalgebra); no function panics on bad input, every error is a
@@ -27,7 +27,7 @@ pub mod snippets;
 pub mod cli;
 
 pub use error::{MetricsError, Result};
-pub use fsutil::write_atomic;
+pub(crate) use fsutil::write_atomic;
 
 #[cfg(test)]
 mod tests;
