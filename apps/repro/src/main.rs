@@ -8,6 +8,7 @@ mod ablation;
 mod data;
 mod device;
 mod eval;
+mod export;
 mod fog;
 mod kitti;
 mod plots;
@@ -40,6 +41,8 @@ enum Command {
     Eval(eval::EvalCommand),
     /// Depth maps and a trajectory for any folder of frames, from a trained run.
     Infer(eval::InferArgs),
+    /// Export a trained run's depth and pose nets as ONNX (+ model.json), checked with ONNX Runtime.
+    Export(export::ExportArgs),
     /// Train and evaluate the ablation variants; write tables.md, tables.json, report.md and plots.
     Ablation(ablation::AblationArgs),
     /// Evaluate existing runs (optionally with trivial baselines) and write the tables and report.
@@ -61,6 +64,7 @@ fn main() -> anyhow::Result<()> {
         }),
         Command::Eval(cmd) => eval::run(&cmd),
         Command::Infer(args) => eval::infer(&args),
+        Command::Export(args) => export::run(&args).map(|r| export::report(&args, &r)),
         Command::Ablation(args) => ablation::ablation(&args),
         Command::Report(args) => ablation::report_cmd(&args),
         Command::Metrics(cmd) => Ok(fogvo_metrics::cli::run(&cmd)?),

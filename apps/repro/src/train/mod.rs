@@ -425,4 +425,4 @@ pub fn run(args: &TrainArgs) -> Result<TrainSummary> {
 }
 
 #[cfg(test)]
-mod tests;
+pub(crate) mod tests;

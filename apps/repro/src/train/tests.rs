@@ -39,7 +39,7 @@ fn tiny(variant: &str) -> TrainConfig {
 /// tests that train hold this lock so that parallel tests do not interleave their draws.
 static TORCH_RNG: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
-fn rng_lock() -> std::sync::MutexGuard<'static, ()> {
+pub(crate) fn rng_lock() -> std::sync::MutexGuard<'static, ()> {
     TORCH_RNG.lock().unwrap_or_else(|e| e.into_inner())
 }
 
