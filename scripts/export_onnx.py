@@ -29,6 +29,7 @@ import argparse
 import contextlib
 import json
 import sys
+import warnings
 from pathlib import Path
 
 import torch
@@ -296,16 +297,19 @@ def export(module, example, path, input_name, output_names, dynamic):
 
     shapes = {input_name: {axis: Dim(name, min=lo, max=hi) for axis, (name, lo, hi) in dynamic.items()}}
     tmp = path.with_name(f".tmp-{path.name}")
-    program = torch.onnx.export(
-        module,
-        (example,),
-        input_names=[input_name],
-        output_names=output_names,
-        dynamic_shapes=shapes,
-        opset_version=ONNX_OPSET,
-        dynamo=True,
-        verbose=False,
-    )
+    with warnings.catch_warnings():
+        # torch.export's deprecation notices and nn.LSTM's flat-weights notice: library noise.
+        warnings.simplefilter("ignore")
+        program = torch.onnx.export(
+            module,
+            (example,),
+            input_names=[input_name],
+            output_names=output_names,
+            dynamic_shapes=shapes,
+            opset_version=ONNX_OPSET,
+            dynamo=True,
+            verbose=False,
+        )
     program.save(str(tmp))
     tmp.replace(path)
 

@@ -46,6 +46,8 @@ pub const SIDECAR_FORMAT: u32 = 1;
 pub const DEFAULT_TOLERANCE: f64 = 1e-4;
 /// Frames in the random probe's depth batch (two, so that the dynamic batch is exercised).
 const PROBE_BATCH: i64 = 2;
+/// Lines of the exporter's stderr quoted when it fails.
+const STDERR_LINES: usize = 20;
 /// Seed of the random probe input.
 const PROBE_SEED: u64 = 0x0f09_0e;
 
@@ -403,12 +405,16 @@ pub fn run(a: &ExportArgs) -> Result<CheckReport> {
             }
             Ok(r)
         }
-        (code, _) => bail!(
-            "the ONNX exporter ({} - < scripts/export_onnx.py) failed with status {}:\n{}",
-            py.display(),
-            code.map_or("none (killed)".to_string(), |c| c.to_string()),
-            stderr.trim_end()
-        ),
+        (code, _) => {
+            // The end of the exporter's stderr holds its error (a traceback, or `export_onnx.py: error: ...`).
+            let lines: Vec<&str> = stderr.lines().collect();
+            let tail = lines[lines.len().saturating_sub(STDERR_LINES)..].join("\n");
+            bail!(
+                "the ONNX exporter ({} - < scripts/export_onnx.py) failed with status {}:\n{tail}",
+                py.display(),
+                code.map_or("none (killed)".to_string(), |c| c.to_string()),
+            )
+        }
     }
 }
 
