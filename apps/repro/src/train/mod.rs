@@ -521,4 +521,4 @@ fn train_loop(
 }
 
 #[cfg(test)]
-mod tests;
+pub(crate) mod tests;
