@@ -246,11 +246,14 @@ class PoseExport(nn.Module):
         self.pose_scale = float(spec["pose_scale"])
         self.fc1 = nn.Linear(ch[-1], fdim)
         self.fc2 = nn.Linear(fdim, fdim)
-        self.init_pose = nn.Linear(fdim, POSE_DOF)
-        self.lstm = nn.LSTM(
-            fdim + POSE_DOF, hidden, spec["lstm_layers"], batch_first=True, bidirectional=True
-        )
-        self.regressor = nn.Linear(2 * hidden, POSE_DOF)
+        # lstm_layers = 0: the pose CNN (a regressor per pair, no initial-pose head, no LSTM).
+        self.recurrent = spec["lstm_layers"] > 0
+        if self.recurrent:
+            self.init_pose = nn.Linear(fdim, POSE_DOF)
+            self.lstm = nn.LSTM(
+                fdim + POSE_DOF, hidden, spec["lstm_layers"], batch_first=True, bidirectional=True
+            )
+        self.regressor = nn.Linear(2 * hidden if self.recurrent else fdim, POSE_DOF)
         if spec["predict_masks"]:
             md = spec["mask_decoder"]
             self.mask_decoder = Decoder(ch, md["channels"], 1, md["use_skips"], md["upsample"])
@@ -261,6 +264,8 @@ class PoseExport(nn.Module):
         pairs = torch.cat([snippet[:, :n], snippet[:, 1:]], 2).reshape(b * n, 6, h, w)
         pooled = F.adaptive_avg_pool2d(self.encoder(pairs)[-1], 1).flatten(1)
         f = F.relu(self.fc2(F.relu(self.fc1(pooled))))
+        if not self.recurrent:
+            return (self.regressor(f) * self.pose_scale).view(b, n, POSE_DOF)
         initial = (self.init_pose(f) * self.pose_scale).view(b, n, POSE_DOF)
         previous = torch.cat([torch.zeros_like(initial[:, :1]), initial[:, : n - 1]], 1)
         hidden, _ = self.lstm(torch.cat([f.view(b, n, self.feature_dim), previous], 2))
