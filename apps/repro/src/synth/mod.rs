@@ -390,6 +390,9 @@ pub struct SequenceInfo {
     pub step_max_m: f64,
     /// Primitives in the scene.
     pub primitives: usize,
+    /// Standard deviation of the frame-to-frame log ratio of the mean brightness of the clear
+    /// (illuminated) frames, `image_2_clear` (issue 14's statistic).
+    pub brightness_log_ratio_std: Option<f64>,
 }
 
 /// `manifest.json`: how the world was made.
@@ -607,7 +610,8 @@ fn remove_stale_temps(out: &Path, names: &[String]) -> Result<usize> {
     Ok(removed)
 }
 
-/// Renders the grid world of `cfg` into `out` (see [`generate`]).
+/// Renders the grid world of `cfg` into `out` (see [`generate`]; the crate's tests use this form).
+#[cfg_attr(not(test), allow(dead_code))]
 pub fn generate_world(cfg: &WorldConfig, out: &Path, progress: bool) -> Result<Manifest> {
     if cfg.sequences == 0 || cfg.frames < 2 {
         bail!(
@@ -648,17 +652,24 @@ pub fn generate(cfg: &SynthConfig, out: &Path, progress: bool) -> Result<Manifes
     } else {
         ProgressBar::hidden()
     };
-    jobs.par_iter().try_for_each(|&(i, k)| -> Result<()> {
-        let w = &seqs[i];
-        writer::write_frame(out, &sequence_name(w.index), w, cfg, k)?;
-        bar.inc(1);
-        Ok(())
-    })?;
+    let means: Vec<f64> = jobs
+        .par_iter()
+        .map(|&(i, k)| -> Result<f64> {
+            let w = &seqs[i];
+            let m = writer::write_frame(out, &sequence_name(w.index), w, cfg, k)?;
+            bar.inc(1);
+            Ok(m)
+        })
+        .collect::<Result<_>>()?;
     bar.finish_and_clear();
 
+    let mut offset = 0;
     let sequences = seqs
         .iter()
         .map(|w| {
+            let n = w.drive.frames();
+            let brightness = illum::log_brightness_ratio_std(&means[offset..offset + n]);
+            offset += n;
             let steps: Vec<f64> = (1..w.drive.frames())
                 .map(|k| f64::from((w.drive.pose(k).pos - w.drive.pose(k - 1).pos).norm()))
                 .collect();
@@ -670,6 +681,7 @@ pub fn generate(cfg: &SynthConfig, out: &Path, progress: bool) -> Result<Manifes
                 step_min_m: steps.iter().copied().fold(f64::INFINITY, f64::min),
                 step_max_m: steps.iter().copied().fold(0.0, f64::max),
                 primitives: w.scene.prims.len(),
+                brightness_log_ratio_std: brightness,
             }
         })
         .collect::<Vec<_>>();
@@ -753,8 +765,15 @@ pub fn run(args: &SynthArgs) -> Result<()> {
     );
     for s in &manifest.sequences {
         println!(
-            "  {}: {} frames, {:.0} m, steps {:.2}..{:.2} m/frame, {} primitives",
-            s.name, s.frames, s.length_m, s.step_min_m, s.step_max_m, s.primitives
+            "  {}: {} frames, {:.0} m, steps {:.2}..{:.2} m/frame, {} primitives, brightness log-ratio std {}",
+            s.name,
+            s.frames,
+            s.length_m,
+            s.step_min_m,
+            s.step_max_m,
+            s.primitives,
+            s.brightness_log_ratio_std
+                .map_or("n/a".into(), |v| format!("{v:.4}"))
         );
     }
     if let Some(sample) = &args.sample {

@@ -13,8 +13,6 @@ use super::scene::{Scene, Surface};
 /// KITTI odometry left colour camera (P2 of sequences 00-02) at its native 1241x376 size.
 pub const KITTI_FX: f64 = 718.856;
 /// See [`KITTI_FX`].
-pub const KITTI_FY: f64 = 718.856;
-/// See [`KITTI_FX`].
 pub const KITTI_CX: f64 = 607.1928;
 /// See [`KITTI_FX`].
 pub const KITTI_CY: f64 = 185.2157;
@@ -206,7 +204,11 @@ fn render_with(
                 continue;
             }
             let s = surf[v0 * w + u0];
-            let same = surf[v0 * w + u1] == s && surf[v1 * w + u0] == s && surf[v1 * w + u1] == s;
+            // The ground counts as one surface whatever its cell (`trace_surface` walks the cells).
+            let eq = |a: Surface| {
+                a == s || matches!((a, s), (Surface::Ground(_), Surface::Ground(_)))
+            };
+            let same = eq(surf[v0 * w + u1]) && eq(surf[v1 * w + u0]) && eq(surf[v1 * w + u1]);
             let d = dir(i as f32 * 0.5 - 0.5, j as f32 * 0.5 - 0.5);
             let hit = if same {
                 scene.trace_surface(o, d, s)

@@ -1,7 +1,7 @@
 //! The road network and ground of a world built along a driven path (`--trajectory kitti`).
 //!
 //! [`RoadNet`]: the street centreline, a polyline [`LANE_OFFSET`] to the left of the camera path (the
-//! camera keeps to the middle of the right-hand lane), simplified to 2 cm and extended straight ahead
+//! camera keeps to the middle of the right-hand lane), simplified to 5 cm and extended straight ahead
 //! of the last frame and behind the first, with the road height (camera Y + [`CAMERA_HEIGHT`], Y down)
 //! at every vertex and its arc length. A uniform spatial hash lists, for every 4 m cell, the centreline
 //! segments within [`HASH_RADIUS`] of it, so that the nearest segment of the *whole* path is found
@@ -23,7 +23,7 @@ pub const HASH_RADIUS: f32 = 10.0;
 /// Side of a spatial-hash cell (m).
 const HASH_CELL: f32 = 4.0;
 /// Centreline simplification tolerance (m) and longest simplified segment (m).
-const SIMPLIFY_TOL: f32 = 0.02;
+const SIMPLIFY_TOL: f32 = 0.05;
 const MAX_SEGMENT: f32 = 20.0;
 /// Camera positions closer than this to the last kept one are skipped (the car standing still), m.
 const MIN_STEP: f32 = 0.5;
@@ -191,11 +191,6 @@ impl RoadNet {
         self.arc.last().copied().unwrap_or(0.0)
     }
 
-    /// Number of centreline segments.
-    pub fn segments(&self) -> usize {
-        self.pts.len().saturating_sub(1)
-    }
-
     /// Point `(x, z)`, unit direction `(dx, dz)` and road Y at arc length `s` (clamped to the line).
     pub fn at(&self, s: f32) -> ([f32; 2], [f32; 2], f32) {
         let n = self.pts.len();
@@ -258,11 +253,18 @@ impl RoadNet {
     /// (arc length and signed distance from the nearest centreline; `crossing` where the carriageway
     /// of another, non-parallel part of the path overlaps), `None` beyond the sidewalks.
     pub fn street_coords(&self, x: f32, z: f32) -> Option<(f32, f32, bool)> {
-        let items = self.cell_items(x, z);
+        const R2: f32 = ROAD_HALF_WIDTH * ROAD_HALF_WIDTH;
         let mut best: Option<Nearest> = None;
-        for &seg in items {
+        // Segments whose carriageway covers the point (for the crossing test), a few suffice.
+        let mut on_road = [(0usize, 0.0f32); 8];
+        let mut n_on = 0;
+        for &seg in self.cell_items(x, z) {
             let seg = seg as usize;
             let (s, d2) = seg_project(self.pts[seg], self.pts[seg + 1], [x, z]);
+            if d2 < R2 && n_on < on_road.len() {
+                on_road[n_on] = (seg, s);
+                n_on += 1;
+            }
             if best.is_none_or(|b| d2 < b.d2) {
                 best = Some(Nearest { seg, s, d2 });
             }
@@ -277,27 +279,13 @@ impl RoadNet {
         let along = self.arc[n.seg] + n.s * len;
         let lat_sign = (x - a[0]) * dir[1] - (z - a[1]) * dir[0];
         let lat = n.d2.sqrt().copysign(lat_sign);
-        let mut crossing = false;
-        if n.d2 < ROAD_HALF_WIDTH * ROAD_HALF_WIDTH {
-            for &seg in items {
-                let seg = seg as usize;
-                let (s, d2) = seg_project(self.pts[seg], self.pts[seg + 1], [x, z]);
-                if d2 >= ROAD_HALF_WIDTH * ROAD_HALF_WIDTH {
-                    continue;
-                }
-                let l2 = (self.arc[seg + 1] - self.arc[seg]).max(1e-6);
-                let arc2 = self.arc[seg] + s * l2;
-                if (arc2 - along).abs() <= CROSS_ARC {
-                    continue;
-                }
-                let (p, q) = (self.pts[seg], self.pts[seg + 1]);
-                let cos = ((q[0] - p[0]) * dir[0] + (q[1] - p[1]) * dir[1]) / l2;
-                if cos.abs() < CROSS_COS {
-                    crossing = true;
-                    break;
-                }
-            }
-        }
+        let crossing = on_road[..n_on].iter().any(|&(seg, s)| {
+            let l2 = (self.arc[seg + 1] - self.arc[seg]).max(1e-6);
+            let arc2 = self.arc[seg] + s * l2;
+            let (p, q) = (self.pts[seg], self.pts[seg + 1]);
+            let cos = ((q[0] - p[0]) * dir[0] + (q[1] - p[1]) * dir[1]) / l2;
+            (arc2 - along).abs() > CROSS_ARC && cos.abs() < CROSS_COS
+        });
         Some((along, lat, crossing))
     }
 
@@ -544,16 +532,34 @@ impl GroundField {
             }
             t
         } else {
-            let (ix, iz) = ((c % self.nx as u32) as i32, (c / self.nx as u32) as i32);
-            let t = self.patch_hit(ix, iz, o, d, 0.0, super::scene::FAR_DEPTH)?;
-            let p = o + d * t;
-            let gx = (p.x - self.origin.0) / CELL_SIZE - ix as f32;
-            let gz = (p.z - self.origin.1) / CELL_SIZE - iz as f32;
-            let eps = 1e-4;
-            if !(-eps..=1.0 + eps).contains(&gx) || !(-eps..=1.0 + eps).contains(&gz) {
-                return None;
+            // Start at cell `c` and walk to the cell where the patch hit falls (neighbouring pixel
+            // centres saw the ground in nearby cells), at most three steps.
+            let (mut ix, mut iz) = ((c % self.nx as u32) as i32, (c / self.nx as u32) as i32);
+            let mut found = None;
+            for _ in 0..3 {
+                let t = self.patch_hit(ix, iz, o, d, 0.0, super::scene::FAR_DEPTH)?;
+                let p = o + d * t;
+                let gx = (p.x - self.origin.0) / CELL_SIZE - ix as f32;
+                let gz = (p.z - self.origin.1) / CELL_SIZE - iz as f32;
+                let eps = 1e-4;
+                if (-eps..=1.0 + eps).contains(&gx) && (-eps..=1.0 + eps).contains(&gz) {
+                    found = Some((t, (iz * self.nx + ix) as u32));
+                    break;
+                }
+                ix += gx.floor() as i32;
+                iz += gz.floor() as i32;
+                if ix < 0 || iz < 0 || ix >= self.nx || iz >= self.nz {
+                    return None;
+                }
             }
-            t
+            let (t, cell) = found?;
+            let point = o + d * t;
+            return Some(Hit {
+                t,
+                surface: Surface::Ground(cell),
+                point,
+                normal: self.normal(cell, point),
+            });
         };
         let point = o + d * t;
         Some(Hit {

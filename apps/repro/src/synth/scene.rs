@@ -259,11 +259,6 @@ impl Scene {
         Self::build(prims, ground_seed, lo, nx, nz, Some(Box::new(field)))
     }
 
-    /// The height-field ground, if any.
-    pub fn field(&self) -> Option<&GroundField> {
-        self.field.as_deref()
-    }
-
     fn build(
         prims: Vec<Prim>,
         ground_seed: u32,

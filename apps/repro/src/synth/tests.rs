@@ -261,3 +261,333 @@ fn numbers_are_written_in_kitti_format() {
     assert_eq!(writer::sci(-5.985e-8, 3), "-5.985e-08");
     assert_eq!(writer::sci(0.1, 6), "1.000000e-01");
 }
+
+// ---------------------------------------------------------------------------------------------
+// The world driven along KITTI's trajectories (`--trajectory kitti`).
+
+fn kitti_cfg(sequences: Vec<usize>, frames: usize, size: &str) -> SynthConfig {
+    SynthConfig {
+        trajectory: Trajectory::Kitti,
+        sequences,
+        frames: Some(frames),
+        size: size.parse().unwrap(),
+        beta: 0.02,
+        seed: 1,
+        right: false,
+        illumination: Illumination::Kitti,
+    }
+}
+
+fn parse_rows(text: &str) -> Vec<Vec<f64>> {
+    text.lines()
+        .map(|l| l.split_whitespace().map(|v| v.parse().unwrap()).collect())
+        .collect()
+}
+
+/// Written poses and times are KITTI's GT (to 1e-6), calib.txt carries the K actually used, and that K
+/// is the sequence's P2 through `fogvo_warp::Intrinsics::resized` (an independent computation).
+#[test]
+fn kitti_world_poses_times_and_calib_are_the_ground_truth() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = kitti_cfg(vec![3, 4], 5, "32x104");
+    let m = generate(&cfg, dir.path(), false).unwrap();
+    assert_eq!(m.sequences.len(), 2);
+    for (seq, name) in [(3usize, "03"), (4, "04")] {
+        let rows = parse_rows(&std::fs::read_to_string(dir.path().join(format!("poses/{name}.txt"))).unwrap());
+        let gt = KittiTrajectory::load(seq, 5).unwrap();
+        assert_eq!(rows.len(), 5);
+        for (k, r) in rows.iter().enumerate() {
+            for i in 0..12 {
+                let g = gt.poses[k][(i / 4, i % 4)];
+                assert!((r[i] - g).abs() <= 1e-6, "{name} frame {k} entry {i}: {} vs {g}", r[i]);
+            }
+        }
+        // The GT of the official file, parsed independently of the embedding.
+        let official = std::fs::read_to_string(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("data/kitti_odometry/poses/{name}.txt")),
+        )
+        .unwrap();
+        let off = parse_rows(&official);
+        for (a, b) in rows.iter().zip(&off) {
+            assert!(a.iter().zip(b).all(|(x, y)| (x - y).abs() <= 1e-6));
+        }
+        let times: Vec<f64> = std::fs::read_to_string(dir.path().join(format!("sequences/{name}/times.txt")))
+            .unwrap()
+            .lines()
+            .map(|l| l.trim().parse().unwrap())
+            .collect();
+        assert_eq!(times.len(), 5);
+        assert!(times.iter().zip(&gt.times).all(|(a, b)| (a - b).abs() <= 1e-9));
+        assert!(times[1] > 0.09 && times[1] < 0.11, "{times:?}");
+        // calib: P2 = K of the sequence, resized with the centre-aligned map.
+        let calib = std::fs::read_to_string(dir.path().join(format!("sequences/{name}/calib.txt"))).unwrap();
+        let p2: Vec<f64> = calib.lines().find(|l| l.starts_with("P2:")).unwrap()[3..]
+            .split_whitespace()
+            .map(|v| v.parse().unwrap())
+            .collect();
+        let (f, cx, cy, w0, h0) = kitti::calib(seq);
+        let want = fogvo_warp::Intrinsics::new(f, f, cx, cy)
+            .resized(w0, h0, 104, 32)
+            .unwrap();
+        for (got, exp) in [(p2[0], want.fx), (p2[5], want.fy), (p2[2], want.cx), (p2[6], want.cy)] {
+            assert!((got - exp).abs() < 1e-9, "{name}: {got} vs {exp}");
+        }
+        let info = m.sequences.iter().find(|s| s.name == name).unwrap();
+        assert!((info.intrinsics[2] - want.cx).abs() < 1e-9);
+    }
+    // 03 and 04 have different calibrations.
+    assert_ne!(m.sequences[0].intrinsics, m.sequences[1].intrinsics);
+    // --frames beyond a sequence's length renders it whole; the default is the whole sequence.
+    assert_eq!(kitti_cfg(vec![4], 100_000, "32x104").frames_of(4), 271);
+    assert_eq!(SynthConfig { frames: None, ..kitti_cfg(vec![0], 2, "32x104") }.frames_of(0), 4541);
+}
+
+/// Frames sampled across all 11 sequences (evenly, plus each sequence's sharpest turns): depth >= 1 m
+/// on at least 99.9 % of the pixels and no NaN, i.e. the camera is never inside or against geometry.
+#[test]
+fn kitti_camera_is_never_inside_geometry() {
+    let (w, h) = (156, 48);
+    let mut frames_checked = 0;
+    let mut worst = 1.0f64;
+    for seq in 0..kitti::KITTI_SEQUENCES {
+        let n = kitti::FRAMES[seq];
+        let (scene, traj) = build_kitti_sequence(5, seq, n).unwrap();
+        let cam = Camera::kitti_sequence(seq, w, h);
+        // Heading change per frame, to add the sharpest turns.
+        let yaw = |k: usize| {
+            let m = &traj.poses[k];
+            m[(0, 2)].atan2(m[(2, 2)])
+        };
+        let mut turns: Vec<(f64, usize)> = (1..n)
+            .map(|k| {
+                let d = (yaw(k) - yaw(k - 1) + std::f64::consts::PI)
+                    .rem_euclid(std::f64::consts::TAU)
+                    - std::f64::consts::PI;
+                (d.abs(), k)
+            })
+            .collect();
+        turns.sort_by(|a, b| b.0.total_cmp(&a.0));
+        let mut ks: Vec<usize> = (0..24).map(|i| i * (n - 1) / 23).collect();
+        ks.extend(turns.iter().take(6).map(|t| t.1));
+        for k in ks {
+            let f = render(&scene, &cam, &traj.pose(k));
+            assert!(f.depth.iter().all(|d| !d.is_nan()), "{seq:02}/{k}: NaN depth");
+            assert!(f.rgb.iter().all(|v| v.is_finite()), "{seq:02}/{k}: non-finite colour");
+            let near = f.depth.iter().filter(|&&d| d < 1.0).count();
+            let ok = 1.0 - near as f64 / f.depth.len() as f64;
+            worst = worst.min(ok);
+            assert!(ok >= 0.999, "{seq:02}/{k}: only {ok} of the pixels at >= 1 m");
+            frames_checked += 1;
+        }
+    }
+    eprintln!("{frames_checked} frames, worst fraction at >= 1 m: {worst}");
+    assert!(frames_checked >= 300);
+}
+
+/// The warp check of the grid world on the KITTI-driven one: for sampled pairs (straight and turning),
+/// frame t+1 warped into t with the rendered depth and the true relative pose has a lower photometric
+/// error than with +-0.5 degrees of heading or +-10 % of translation, on most pairs.
+#[test]
+fn kitti_true_relative_pose_beats_perturbed_ones() {
+    let cam_size = (416, 128);
+    let mut pairs = 0;
+    let mut wins = 0;
+    for (seq, ks) in [(0usize, [100usize, 1300, 2500]), (9, [50, 700, 1400]), (5, [400, 1500, 2600])] {
+        let n = kitti::FRAMES[seq];
+        let (scene, traj) = build_kitti_sequence(2, seq, n).unwrap();
+        let cam = Camera::kitti_sequence(seq, cam_size.0, cam_size.1);
+        let k_t = cam.intrinsics().to_tensor(1, tch::Device::Cpu);
+        let poses: Vec<[[f64; 4]; 4]> = traj
+            .poses
+            .iter()
+            .map(|m| std::array::from_fn(|r| std::array::from_fn(|c| m[(r, c)])))
+            .collect();
+        for &t in &ks {
+            let tgt = render(&scene, &cam, &traj.pose(t));
+            let src = render(&scene, &cam, &traj.pose(t + 1));
+            let truth = relative_pose(&poses[t + 1], &poses[t]);
+            let err = |pose: &tch::Tensor| {
+                let rec = fogvo_warp::reconstruct(&image_tensor(&src), &depth_tensor(&tgt), pose, &k_t)
+                    .unwrap();
+                masked_l1(&rec.warped, &image_tensor(&tgt), &rec.valid).0
+            };
+            let e_true = err(&truth);
+            let mut e_other = Vec::new();
+            for yaw_deg in [-0.5f64, 0.5] {
+                let (s, c) = yaw_deg.to_radians().sin_cos();
+                let r = tch::Tensor::from_slice(&[
+                    c as f32, 0.0, s as f32, 0.0, 0.0, 1.0, 0.0, 0.0, -s as f32, 0.0, c as f32, 0.0, 0.0,
+                    0.0, 0.0, 1.0,
+                ])
+                .view([1, 4, 4]);
+                e_other.push(err(&r.matmul(&truth)));
+            }
+            for scale in [0.9f64, 1.1] {
+                let p = truth.copy();
+                let tr = p.narrow(1, 0, 3).narrow(2, 3, 1) * scale;
+                let q = p.copy();
+                q.narrow(1, 0, 3).narrow(2, 3, 1).copy_(&tr);
+                e_other.push(err(&q));
+            }
+            let best_other = e_other.iter().copied().fold(f64::INFINITY, f64::min);
+            eprintln!("{seq:02}/{t}: true {e_true:.4}, perturbed {e_other:.4?}");
+            pairs += 1;
+            if e_true < best_other {
+                wins += 1;
+            }
+        }
+    }
+    assert!(wins * 10 >= pairs * 8, "true pose best on only {wins} of {pairs} pairs");
+}
+
+/// The brightness statistic of issue 14 on clear frames: in [0.01, 0.04] with `kitti` illumination,
+/// above 0.1 with `hard`; and, as a reference, on the real KITTI frames of tests/data.
+#[test]
+fn brightness_statistic_is_kitti_like_by_default_and_large_when_hard() {
+    let (scene, traj) = build_kitti_sequence(0, 6, 61).unwrap();
+    let cam = Camera::kitti_sequence(6, 208, 64);
+    let frames: Vec<fogvo_haze::PlanarRgb> = (0..61)
+        .map(|k| {
+            let f = render(&scene, &cam, &traj.pose(k));
+            fogvo_haze::PlanarRgb::new(f.width, f.height, f.rgb).unwrap()
+        })
+        .collect();
+    let stat = |mode: Illumination| {
+        let plan = illum::SequenceIllumination::new(mode, 0, 6, 61);
+        let means: Vec<f64> = frames
+            .iter()
+            .enumerate()
+            .map(|(k, f)| {
+                let lit = plan.apply(f.clone(), k).unwrap();
+                let n = (3 * lit.pixels()) as f64;
+                (0..3).map(|c| lit.channel(c).iter().map(|&v| f64::from(v)).sum::<f64>()).sum::<f64>() / n
+            })
+            .collect();
+        illum::log_brightness_ratio_std(&means).unwrap()
+    };
+    let (kitti, hard, none) = (stat(Illumination::Kitti), stat(Illumination::Hard), stat(Illumination::None));
+    eprintln!("brightness statistic: kitti {kitti:.4}, hard {hard:.4}, none {none:.4}");
+    assert!((0.01..=0.04).contains(&kitti), "kitti {kitti}");
+    assert!(hard > 0.1, "hard {hard}");
+    assert!(none < kitti, "none {none} vs kitti {kitti}");
+    // Real KITTI: odometry 06 frames 0-4 in tests/data.
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/data/kitti/odometry_seq06/sequences/06/image_0");
+    let mut files: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().path()).collect();
+    files.sort();
+    let means: Vec<f64> = files.iter().map(|p| illum::mean_brightness(p).unwrap()).collect();
+    let real = illum::log_brightness_ratio_std(&means).unwrap();
+    eprintln!("real KITTI 06 frames 0-{}: {real:.4}", means.len() - 1);
+    assert!((0.01..=0.04).contains(&real), "real {real}");
+}
+
+/// Deterministic rendering; the settings are recorded before any frame; a resume with other settings is
+/// refused naming both values; stale temporary files of a killed run are removed.
+#[test]
+fn kitti_world_is_deterministic_and_refuses_a_resume_with_other_settings() {
+    let cfg = kitti_cfg(vec![10], 3, "32x104");
+    let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    generate(&cfg, a.path(), false).unwrap();
+    // A killed run: settings and one frame written, a temporary file left behind.
+    std::fs::create_dir_all(b.path().join("sequences/10/depth")).unwrap();
+    std::fs::write(b.path().join(SETTINGS), serde_json::to_string(&cfg).unwrap()).unwrap();
+    let stale = b.path().join("sequences/10/depth/000002.png.tmp");
+    std::fs::write(&stale, b"partial").unwrap();
+    let other = SynthConfig { seed: 2, ..cfg.clone() };
+    let err = generate(&other, b.path(), false).unwrap_err().to_string();
+    assert!(err.contains(SETTINGS) && err.contains("seed: 1 there, 2 requested"), "{err}");
+    let err = generate(&SynthConfig { illumination: Illumination::Hard, ..cfg.clone() }, b.path(), false)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("illumination: \"kitti\" there, \"hard\" requested"), "{err}");
+    // Nothing was written by the refused runs.
+    assert!(!b.path().join("poses").exists());
+    generate(&cfg, b.path(), false).unwrap();
+    assert!(!stale.exists(), "stale temporary file kept");
+    for f in [
+        "sequences/10/image_2/000002.png",
+        "sequences/10/image_2_clear/000000.png",
+        "sequences/10/depth/000001.png",
+        "poses/10.txt",
+        "sequences/10/times.txt",
+        "sequences/10/calib.txt",
+    ] {
+        assert_eq!(std::fs::read(a.path().join(f)).unwrap(), std::fs::read(b.path().join(f)).unwrap(), "{f}");
+    }
+    // Another seed renders another scene.
+    let c = tempfile::tempdir().unwrap();
+    generate(&other, c.path(), false).unwrap();
+    assert_ne!(
+        std::fs::read(a.path().join("sequences/10/image_2_clear/000000.png")).unwrap(),
+        std::fs::read(c.path().join("sequences/10/image_2_clear/000000.png")).unwrap()
+    );
+}
+
+#[derive(clap::Parser, Debug)]
+struct ArgsHarness {
+    #[command(flatten)]
+    a: SynthArgs,
+}
+
+fn parse_args(extra: &[&str]) -> Result<SynthConfig, String> {
+    use clap::Parser;
+    let mut argv = vec!["repro-synth", "--out", "/nonexistent/never-written"];
+    argv.extend_from_slice(extra);
+    let args = ArgsHarness::try_parse_from(argv).map_err(|e| e.to_string())?;
+    SynthConfig::from_args(&args.a).map_err(|e| e.to_string())
+}
+
+/// Sizes and counts are bounded before anything is allocated or written; the message names the flag.
+#[test]
+fn synth_arguments_are_bounded_and_parsed() {
+    let e = parse_args(&["--size", "100000x100000"]).unwrap_err();
+    assert!(e.contains("--size") && e.contains("at most"), "{e}");
+    let e = parse_args(&["--trajectory", "grid", "--sequences", "1000000", "--frames", "1000000"]).unwrap_err();
+    assert!(e.contains("--sequences"), "{e}");
+    let e = parse_args(&["--trajectory", "grid", "--frames", "1000000"]).unwrap_err();
+    assert!(e.contains("--frames"), "{e}");
+    let e = parse_args(&["--sequences", "12"]).unwrap_err();
+    assert!(e.contains("--sequences"), "{e}");
+    let e = parse_args(&["--sequences", "00,11"]).unwrap_err();
+    assert!(e.contains("--sequences") && e.contains("11"), "{e}");
+    assert!(!Path::new("/nonexistent/never-written").exists());
+    // Defaults: kitti, all of 00-10, KITTI-like illumination; a count keeps its meaning; lists.
+    let d = parse_args(&[]).unwrap();
+    assert_eq!(d.trajectory, Trajectory::Kitti);
+    assert_eq!(d.sequences, (0..11).collect::<Vec<_>>());
+    assert_eq!((d.frames, d.illumination), (None, Illumination::Kitti));
+    assert_eq!(parse_args(&["--sequences", "3"]).unwrap().sequences, vec![0, 1, 2]);
+    assert_eq!(parse_args(&["--sequences", "00,09,10"]).unwrap().sequences, vec![0, 9, 10]);
+    assert_eq!(parse_args(&["--sequences", "05"]).unwrap().sequences, vec![5]);
+    assert_eq!(parse_args(&["--sequences", "10,"]).unwrap().sequences, vec![10]);
+    assert_eq!(parse_args(&["--no-illumination"]).unwrap().illumination, Illumination::None);
+    assert_eq!(parse_args(&["--illumination", "hard"]).unwrap().illumination, Illumination::Hard);
+    assert!(parse_args(&["--sequences", "09,x"]).is_err());
+}
+
+/// The mean-odometry ("constant velocity") baseline on the FULL GT of 09 / 10, with the project's own
+/// baseline and snippet code on the embedded poses: 0.0323 / 0.0237 m (issue 14). No rendering: the
+/// frames are empty placeholder files (the baseline reads only their count).
+#[test]
+fn mean_odometry_snippet_ate_on_kitti_09_10() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("data");
+    std::fs::create_dir_all(root.join("poses")).unwrap();
+    for seq in 0..kitti::KITTI_SEQUENCES {
+        let name = sequence_name(seq);
+        std::fs::write(root.join(format!("poses/{name}.txt")), kitti::POSES_TXT[seq]).unwrap();
+        let sdir = root.join("sequences").join(&name);
+        std::fs::create_dir_all(sdir.join("image_2")).unwrap();
+        std::fs::write(sdir.join("times.txt"), kitti::TIMES_TXT[seq]).unwrap();
+        let n = if seq >= 9 { kitti::FRAMES[seq] } else { 1 };
+        for k in 0..n {
+            std::fs::write(sdir.join(format!("image_2/{k:06}.png")), b"").unwrap();
+        }
+    }
+    let train: Vec<String> = (0..9).map(sequence_name).collect();
+    for (name, want) in [("09", 0.0323), ("10", 0.0237)] {
+        let r = crate::eval::eval_constant_velocity(&root, &train, "image_2", name, &dir.path().join("out"))
+            .unwrap();
+        eprintln!("mean odometry {name}: snippet ATE {:.5} +- {:.5} ({} snippets)", r.ate.mean, r.ate.std, r.ate.count);
+        assert!((r.ate.mean - want).abs() < 5e-5, "{name}: {} vs {want}", r.ate.mean);
+    }
+}

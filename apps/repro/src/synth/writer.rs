@@ -57,6 +57,11 @@ fn encode_png(
 
 /// 8-bit RGB PNG bytes of a planar image in [0, 1].
 pub fn rgb_png(img: &PlanarRgb) -> Result<Vec<u8>> {
+    Ok(rgb_png_mean(img)?.0)
+}
+
+/// [`rgb_png`] and the mean of the 8-bit values / 255 (the written image's mean brightness).
+pub fn rgb_png_mean(img: &PlanarRgb) -> Result<(Vec<u8>, f64)> {
     let n = img.pixels();
     let (r, g, b) = (img.channel(0), img.channel(1), img.channel(2));
     // round(255 v) for v in [0, 1] (values are clipped to [0, 1] before).
@@ -67,12 +72,14 @@ pub fn rgb_png(img: &PlanarRgb) -> Result<Vec<u8>> {
         px[1] = q(g);
         px[2] = q(b);
     }
-    encode_png(
+    let mean = data.iter().map(|&v| u64::from(v)).sum::<u64>() as f64 / (255.0 * data.len().max(1) as f64);
+    let png = encode_png(
         img.width(),
         img.height(),
         &data,
         image::ExtendedColorType::Rgb8,
-    )
+    )?;
+    Ok((png, mean))
 }
 
 /// KITTI 16-bit depth PNG bytes: `round(256 d)`, 0 where `d` is not finite or beyond 65535 / 256 m.
@@ -235,14 +242,15 @@ pub fn degrade(
     Ok((lit, fog.foggy))
 }
 
-/// Renders, degrades and writes frame `k` of sequence `seq` (skipped when all its files exist).
+/// Renders, degrades and writes frame `k` of sequence `seq` (skipped when all its files exist); returns
+/// the mean brightness of its clear (illuminated) image, all pixels and channels, as written.
 pub fn write_frame(
     out: &Path,
     seq: &str,
     w: &SequenceWorld,
     cfg: &SynthConfig,
     k: usize,
-) -> Result<()> {
+) -> Result<f64> {
     let (scene, cam) = (&w.scene, &w.cam);
     let dir = out.join("sequences").join(seq);
     let name = frame_name(k);
@@ -255,14 +263,15 @@ pub fn write_frame(
         targets.push(dir.join("image_3").join(&name));
     }
     if targets.iter().all(|p| p.exists()) {
-        return Ok(());
+        return super::illum::mean_brightness(&targets[1]);
     }
     let pose = w.drive.pose(k);
     let frame = render(scene, cam, &pose);
     let clear = PlanarRgb::new(frame.width, frame.height, frame.rgb)?;
     let (lit, foggy) = degrade(clear, &frame.depth, w, cfg.beta, k)?;
     write_atomic(&targets[0], &rgb_png(&foggy)?)?;
-    write_atomic(&targets[1], &rgb_png(&lit)?)?;
+    let (clear_png, mean) = rgb_png_mean(&lit)?;
+    write_atomic(&targets[1], &clear_png)?;
     write_atomic(
         &targets[2],
         &depth_png(cam.width, cam.height, &frame.depth)?,
@@ -273,7 +282,7 @@ pub fn write_frame(
         let (_, foggy) = degrade(clear, &right.depth, w, cfg.beta, k)?;
         write_atomic(&targets[3], &rgb_png(&foggy)?)?;
     }
-    Ok(())
+    Ok(mean)
 }
 
 /// Depth range of the sample picture's colour map (m).
