@@ -20,6 +20,8 @@ use super::scene::{CELL_SIZE, CORRIDOR_HALF_WIDTH, Hit, ROAD_HALF_WIDTH, Surface
 /// Segments within this distance of a hash cell are listed in it (m): beyond every clearance and the
 /// sidewalk's outer edge.
 pub const HASH_RADIUS: f32 = 10.0;
+/// Ground vertices within this distance of several passes of the path take the lowest road (m).
+const HEIGHT_RADIUS: f32 = 7.0;
 /// Side of a spatial-hash cell (m).
 const HASH_CELL: f32 = 4.0;
 /// Centreline simplification tolerance (m) and longest simplified segment (m).
@@ -243,10 +245,25 @@ impl RoadNet {
             .map_or(HASH_RADIUS, |n| n.d2.sqrt().min(HASH_RADIUS))
     }
 
-    /// Road Y at the nearest centreline point when one lies within [`HASH_RADIUS`].
+    /// Road Y near `(x, z)` when a centreline segment lies within [`HASH_RADIUS`]: the lowest road (the
+    /// largest Y, Y is down) of the segments within [`HEIGHT_RADIUS`] of the point, else the nearest
+    /// segment's. Where two passes of the path overlap at different heights (a loop whose GT drifts by
+    /// decimetres, a ramp beside a road) the ground is that of the lower one, so no camera is below it.
     pub fn height_near(&self, x: f32, z: f32) -> Option<f32> {
-        self.nearest(x, z)
-            .map(|n| self.ys[n.seg] + n.s * (self.ys[n.seg + 1] - self.ys[n.seg]))
+        let mut nearest: Option<(f32, f32)> = None;
+        let mut lowest: Option<f32> = None;
+        for &seg in self.cell_items(x, z) {
+            let seg = seg as usize;
+            let (s, d2) = seg_project(self.pts[seg], self.pts[seg + 1], [x, z]);
+            let y = self.ys[seg] + s * (self.ys[seg + 1] - self.ys[seg]);
+            if nearest.is_none_or(|(d, _)| d2 < d) {
+                nearest = Some((d2, y));
+            }
+            if d2 <= HEIGHT_RADIUS * HEIGHT_RADIUS {
+                lowest = Some(lowest.map_or(y, |l: f32| l.max(y)));
+            }
+        }
+        lowest.or(nearest.map(|n| n.1))
     }
 
     /// Street coordinates of a ground point within the street corridor: `(along, lateral, crossing)`

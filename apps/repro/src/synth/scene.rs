@@ -332,6 +332,12 @@ impl Scene {
         }
     }
 
+    /// Ground Y at `(x, z)` (`0` for the grid world's plane).
+    #[cfg_attr(not(test), allow(dead_code))]
+    pub fn ground_height(&self, x: f32, z: f32) -> f32 {
+        self.field.as_ref().map_or(0.0, |f| f.height(x, z))
+    }
+
     /// Nearest hit of the ray `o + t d`, `t > 0` (`d` need not be unit; `t` is in units of `d`).
     ///
     /// Ground: `t = -o_y / d_y` for `d_y > 0`. Objects: 2-D grid traversal in X-Z, stopping at the first

@@ -376,7 +376,15 @@ fn kitti_camera_is_never_inside_geometry() {
             let near = f.depth.iter().filter(|&&d| d < 1.0).count();
             let ok = 1.0 - near as f64 / f.depth.len() as f64;
             worst = worst.min(ok);
-            assert!(ok >= 0.999, "{seq:02}/{k}: only {ok} of the pixels at >= 1 m");
+            let near_ground = (0..f.depth.len())
+                .filter(|&i| f.depth[i] < 1.0 && f.kind[i] == PixelKind::Ground)
+                .count();
+            let p = traj.pose(k).pos;
+            assert!(
+                ok >= 0.999,
+                "{seq:02}/{k}: only {ok} of the pixels at >= 1 m ({near} near, {near_ground} on the ground; camera at {p:?}, ground below at Y {:?})",
+                scene.ground_height(p.x, p.z)
+            );
             frames_checked += 1;
         }
     }
