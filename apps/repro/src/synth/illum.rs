@@ -14,9 +14,9 @@
 
 use anyhow::Result;
 use fogvo_haze::{IlluminationChange, PlanarRgb, frame_seed};
+use rand::Rng;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use rand::Rng;
 use serde::{Deserialize, Serialize};
 
 use super::noise::value2;
@@ -53,10 +53,12 @@ impl Illumination {
                  {KITTI_GAIN_STD}, stream 2^32 + sequence of the seed) x (1 + {KITTI_LOCAL_AMPLITUDE} (2 n - 1)), \
                  value noise on a {KITTI_LOCAL_CELL_PX} px scale drifting {KITTI_LOCAL_DRIFT} cells per frame"
             ),
-            Self::Hard => "hard: fogvo_haze::IlluminationChange::default() (global gain U[0.8, 1.2] x \
+            Self::Hard => {
+                "hard: fogvo_haze::IlluminationChange::default() (global gain U[0.8, 1.2] x \
                  (1 + 0.15 n(x, y)), smooth noise on a 96 px scale) per frame, seed = \
                  frame_seed(seed ^ (sequence << 32), frame)"
-                .into(),
+                    .into()
+            }
             Self::None => "none".into(),
         }
     }

@@ -40,8 +40,9 @@ pub const POSES_TXT: [&str; KITTI_SEQUENCES] = embed!("poses");
 pub const TIMES_TXT: [&str; KITTI_SEQUENCES] = embed!("times");
 
 /// Frames of each sequence (lines of its pose file).
-pub const FRAMES: [usize; KITTI_SEQUENCES] =
-    [4541, 1101, 4661, 801, 271, 2761, 1101, 1101, 4071, 1591, 1201];
+pub const FRAMES: [usize; KITTI_SEQUENCES] = [
+    4541, 1101, 4661, 801, 271, 2761, 1101, 1101, 4071, 1591, 1201,
+];
 
 /// KITTI odometry P2 of a sequence: `(fx = fy, cx, cy, width, height)` at KITTI's image size.
 pub fn calib(seq: usize) -> (f64, f64, f64, usize, usize) {
@@ -88,13 +89,17 @@ impl KittiTrajectory {
             );
         }
         let name = format!("data/kitti_odometry/poses/{seq:02}.txt");
-        let traj =
-            fogvo_metrics::poses::parse_kitti_poses(first_lines(POSES_TXT[seq], frames), Path::new(&name))
-                .with_context(|| format!("embedded {name}"))?;
+        let traj = fogvo_metrics::poses::parse_kitti_poses(
+            first_lines(POSES_TXT[seq], frames),
+            Path::new(&name),
+        )
+        .with_context(|| format!("embedded {name}"))?;
         let tname = format!("data/kitti_odometry/times/{seq:02}.txt");
-        let times =
-            fogvo_metrics::poses::parse_times(first_lines(TIMES_TXT[seq], frames), Path::new(&tname))
-                .with_context(|| format!("embedded {tname}"))?;
+        let times = fogvo_metrics::poses::parse_times(
+            first_lines(TIMES_TXT[seq], frames),
+            Path::new(&tname),
+        )
+        .with_context(|| format!("embedded {tname}"))?;
         let poses = traj.poses();
         if poses.len() != frames || times.len() != frames {
             bail!(

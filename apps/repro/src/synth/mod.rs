@@ -151,7 +151,8 @@ impl FromStr for SequenceSelection {
             if v.is_empty() || v.len() > 7 || !v.bytes().all(|b| b.is_ascii_digit()) {
                 return Err(format!("`{s}`: `{v}` is not a sequence number"));
             }
-            v.parse().map_err(|_| format!("`{s}`: `{v}` is not a sequence number"))
+            v.parse()
+                .map_err(|_| format!("`{s}`: `{v}` is not a sequence number"))
         };
         if is_list {
             let mut list = Vec::new();
@@ -477,7 +478,11 @@ pub fn build_sequence(seed: u64, seq: usize, frames: usize) -> (Scene, CameraPat
 
 /// The scene around KITTI sequence `seq`'s whole GT trajectory (the same whatever `frames`) and the
 /// trajectory's first `frames` frames.
-pub fn build_kitti_sequence(seed: u64, seq: usize, frames: usize) -> Result<(Scene, KittiTrajectory)> {
+pub fn build_kitti_sequence(
+    seed: u64,
+    seq: usize,
+    frames: usize,
+) -> Result<(Scene, KittiTrajectory)> {
     let full = KittiTrajectory::load(seq, kitti::FRAMES[seq.min(kitti::KITTI_SEQUENCES - 1)])?;
     let cams: Vec<(geom::Vec3, geom::Vec3, geom::Vec3)> = (0..full.frames())
         .map(|k| {
@@ -580,7 +585,10 @@ fn claim_output(cfg: &SynthConfig, out: &Path) -> Result<()> {
         );
     }
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    writer::write_atomic(&settings_path, serde_json::to_string_pretty(cfg)?.as_bytes())?;
+    writer::write_atomic(
+        &settings_path,
+        serde_json::to_string_pretty(cfg)?.as_bytes(),
+    )?;
     Ok(())
 }
 

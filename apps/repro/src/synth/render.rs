@@ -205,9 +205,8 @@ fn render_with(
             }
             let s = surf[v0 * w + u0];
             // The ground counts as one surface whatever its cell (`trace_surface` walks the cells).
-            let eq = |a: Surface| {
-                a == s || matches!((a, s), (Surface::Ground(_), Surface::Ground(_)))
-            };
+            let eq =
+                |a: Surface| a == s || matches!((a, s), (Surface::Ground(_), Surface::Ground(_)));
             let same = eq(surf[v0 * w + u1]) && eq(surf[v1 * w + u0]) && eq(surf[v1 * w + u1]);
             let d = dir(i as f32 * 0.5 - 0.5, j as f32 * 0.5 - 0.5);
             let hit = if same {

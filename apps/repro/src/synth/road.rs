@@ -80,7 +80,11 @@ impl RoadNet {
         };
         for &(p, right, _) in cams {
             let (rx, rz) = flat(right);
-            let c = [p.x - LANE_OFFSET * rx, p.z - LANE_OFFSET * rz, p.y + CAMERA_HEIGHT];
+            let c = [
+                p.x - LANE_OFFSET * rx,
+                p.z - LANE_OFFSET * rz,
+                p.y + CAMERA_HEIGHT,
+            ];
             if raw.last().is_none_or(|l: &[f32; 3]| {
                 (l[0] - c[0]).powi(2) + (l[1] - c[1]).powi(2) >= MIN_STEP * MIN_STEP
             }) {
@@ -147,7 +151,8 @@ impl RoadNet {
         let reach = HASH_RADIUS + half * std::f32::consts::SQRT_2;
         for seg in 0..self.pts.len().saturating_sub(1) {
             let (a, b) = (self.pts[seg], self.pts[seg + 1]);
-            let cell = |v: f32, o: f32, n: i32| (((v - o) / HASH_CELL).floor() as i32).clamp(0, n - 1);
+            let cell =
+                |v: f32, o: f32, n: i32| (((v - o) / HASH_CELL).floor() as i32).clamp(0, n - 1);
             let (x0, x1) = (a[0].min(b[0]) - reach, a[0].max(b[0]) + reach);
             let (z0, z1) = (a[1].min(b[1]) - reach, a[1].max(b[1]) + reach);
             for iz in cell(z0, origin.1, nz)..=cell(z1, origin.1, nz) {
@@ -198,7 +203,11 @@ impl RoadNet {
         let n = self.pts.len();
         if n < 2 {
             let p = self.pts.first().copied().unwrap_or([0.0, 0.0]);
-            return (p, [0.0, 1.0], self.ys.first().copied().unwrap_or(CAMERA_HEIGHT));
+            return (
+                p,
+                [0.0, 1.0],
+                self.ys.first().copied().unwrap_or(CAMERA_HEIGHT),
+            );
         }
         let s = s.clamp(0.0, self.length());
         let i = match self.arc.binary_search_by(|a| a.total_cmp(&s)) {
@@ -468,7 +477,12 @@ impl GroundField {
     fn corners(&self, ix: i32, iz: i32) -> (f32, f32, f32, f32) {
         let vx = (self.nx + 1) as usize;
         let i = iz as usize * vx + ix as usize;
-        (self.vy[i], self.vy[i + 1], self.vy[i + vx], self.vy[i + vx + 1])
+        (
+            self.vy[i],
+            self.vy[i + 1],
+            self.vy[i + vx],
+            self.vy[i + vx + 1],
+        )
     }
 
     /// Ground Y at `(x, z)` (bilinear inside the grid, `far_y` outside).

@@ -306,7 +306,14 @@ impl Scene {
             }
         }
         let shapes: Vec<Shape> = prims.iter().map(|p| p.shape).collect();
-        let mut cell_top = vec![if field.is_some() { f32::INFINITY } else { 0.0f32 }; ncell];
+        let mut cell_top = vec![
+            if field.is_some() {
+                f32::INFINITY
+            } else {
+                0.0f32
+            };
+            ncell
+        ];
         for (c, top) in cell_top.iter_mut().enumerate() {
             for &p in &items[counts[c] as usize..counts[c + 1] as usize] {
                 *top = top.min(shape_top(&shapes[p as usize]));
@@ -569,14 +576,14 @@ impl Scene {
                     return field.hit_cell(c, o, d);
                 }
                 (d.y > 1e-9).then(|| {
-                let t = -o.y / d.y;
-                Hit {
-                    t,
-                    surface,
-                    point: o + d * t,
-                    normal: Vec3::new(0.0, -1.0, 0.0),
-                }
-            })
+                    let t = -o.y / d.y;
+                    Hit {
+                        t,
+                        surface,
+                        point: o + d * t,
+                        normal: Vec3::new(0.0, -1.0, 0.0),
+                    }
+                })
             }
             Surface::Object(p) => {
                 let safe = |v: f32| {
@@ -604,12 +611,24 @@ impl Scene {
             Surface::Ground(_) => match &self.field {
                 None => {
                     let (along, lat, crossing) = street_coords(hit.point.x, hit.point.z);
-                    ground_albedo(along, lat, crossing, hit.point.x, hit.point.z, self.ground_seed)
+                    ground_albedo(
+                        along,
+                        lat,
+                        crossing,
+                        hit.point.x,
+                        hit.point.z,
+                        self.ground_seed,
+                    )
                 }
                 Some(f) => match f.roads.street_coords(hit.point.x, hit.point.z) {
-                    Some((along, lat, crossing)) => {
-                        ground_albedo(along, lat, crossing, hit.point.x, hit.point.z, self.ground_seed)
-                    }
+                    Some((along, lat, crossing)) => ground_albedo(
+                        along,
+                        lat,
+                        crossing,
+                        hit.point.x,
+                        hit.point.z,
+                        self.ground_seed,
+                    ),
                     None => block_albedo(hit.point.x, hit.point.z, self.ground_seed),
                 },
             },
@@ -656,7 +675,13 @@ fn xz_bounds(s: &Shape) -> (f32, f32, f32, f32) {
         Shape::Cylinder { cx, cz, r, .. } => (cx - r, cz - r, cx + r, cz + r),
         Shape::Sphere { c, r } => (c.x - r, c.z - r, c.x + r, c.z + r),
         Shape::OBox {
-            cx, cz, ax, az, hx, hz, ..
+            cx,
+            cz,
+            ax,
+            az,
+            hx,
+            hz,
+            ..
         } => {
             let ex = hx * ax.abs() + hz * az.abs();
             let ez = hx * az.abs() + hz * ax.abs();
@@ -848,7 +873,14 @@ fn street_coords(x: f32, z: f32) -> (f32, f32, bool) {
 /// Albedo of the ground at `(x, z)` with street coordinates `(along, lat)` (m along and across the
 /// nearest street centreline; `crossing`: where carriageways cross, no markings): asphalt with lane
 /// markings, curbs, paved sidewalks, grass and gravel beyond.
-pub(crate) fn ground_albedo(along: f32, lat: f32, crossing: bool, x: f32, z: f32, seed: u32) -> [f32; 3] {
+pub(crate) fn ground_albedo(
+    along: f32,
+    lat: f32,
+    crossing: bool,
+    x: f32,
+    z: f32,
+    seed: u32,
+) -> [f32; 3] {
     let a = lat.abs();
     if a < ROAD_HALF_WIDTH - CURB_WIDTH {
         // Asphalt: coarse patches and fine grain.

@@ -236,7 +236,10 @@ fn world_is_written_in_kitti_layout_and_resumes() {
     let err = generate_world(&other, dir.path(), false)
         .unwrap_err()
         .to_string();
-    assert!(err.contains(SETTINGS) && err.contains("seed: 9 there, 10 requested"), "{err}");
+    assert!(
+        err.contains(SETTINGS) && err.contains("seed: 9 there, 10 requested"),
+        "{err}"
+    );
     // Fog darkens contrast: the foggy image differs from the clear one.
     assert_ne!(
         std::fs::read(seq.join("image_2/000000.png")).unwrap(),
@@ -293,34 +296,48 @@ fn kitti_world_poses_times_and_calib_are_the_ground_truth() {
     let m = generate(&cfg, dir.path(), false).unwrap();
     assert_eq!(m.sequences.len(), 2);
     for (seq, name) in [(3usize, "03"), (4, "04")] {
-        let rows = parse_rows(&std::fs::read_to_string(dir.path().join(format!("poses/{name}.txt"))).unwrap());
+        let rows = parse_rows(
+            &std::fs::read_to_string(dir.path().join(format!("poses/{name}.txt"))).unwrap(),
+        );
         let gt = KittiTrajectory::load(seq, 5).unwrap();
         assert_eq!(rows.len(), 5);
         for (k, r) in rows.iter().enumerate() {
             for i in 0..12 {
                 let g = gt.poses[k][(i / 4, i % 4)];
-                assert!((r[i] - g).abs() <= 1e-6, "{name} frame {k} entry {i}: {} vs {g}", r[i]);
+                assert!(
+                    (r[i] - g).abs() <= 1e-6,
+                    "{name} frame {k} entry {i}: {} vs {g}",
+                    r[i]
+                );
             }
         }
         // The GT of the official file, parsed independently of the embedding.
         let official = std::fs::read_to_string(
-            Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("data/kitti_odometry/poses/{name}.txt")),
+            Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join(format!("data/kitti_odometry/poses/{name}.txt")),
         )
         .unwrap();
         let off = parse_rows(&official);
         for (a, b) in rows.iter().zip(&off) {
             assert!(a.iter().zip(b).all(|(x, y)| (x - y).abs() <= 1e-6));
         }
-        let times: Vec<f64> = std::fs::read_to_string(dir.path().join(format!("sequences/{name}/times.txt")))
-            .unwrap()
-            .lines()
-            .map(|l| l.trim().parse().unwrap())
-            .collect();
+        let times: Vec<f64> =
+            std::fs::read_to_string(dir.path().join(format!("sequences/{name}/times.txt")))
+                .unwrap()
+                .lines()
+                .map(|l| l.trim().parse().unwrap())
+                .collect();
         assert_eq!(times.len(), 5);
-        assert!(times.iter().zip(&gt.times).all(|(a, b)| (a - b).abs() <= 1e-9));
+        assert!(
+            times
+                .iter()
+                .zip(&gt.times)
+                .all(|(a, b)| (a - b).abs() <= 1e-9)
+        );
         assert!(times[1] > 0.09 && times[1] < 0.11, "{times:?}");
         // calib: P2 = K of the sequence, resized with the centre-aligned map.
-        let calib = std::fs::read_to_string(dir.path().join(format!("sequences/{name}/calib.txt"))).unwrap();
+        let calib = std::fs::read_to_string(dir.path().join(format!("sequences/{name}/calib.txt")))
+            .unwrap();
         let p2: Vec<f64> = calib.lines().find(|l| l.starts_with("P2:")).unwrap()[3..]
             .split_whitespace()
             .map(|v| v.parse().unwrap())
@@ -329,7 +346,12 @@ fn kitti_world_poses_times_and_calib_are_the_ground_truth() {
         let want = fogvo_warp::Intrinsics::new(f, f, cx, cy)
             .resized(w0, h0, 104, 32)
             .unwrap();
-        for (got, exp) in [(p2[0], want.fx), (p2[5], want.fy), (p2[2], want.cx), (p2[6], want.cy)] {
+        for (got, exp) in [
+            (p2[0], want.fx),
+            (p2[5], want.fy),
+            (p2[2], want.cx),
+            (p2[6], want.cy),
+        ] {
             assert!((got - exp).abs() < 1e-9, "{name}: {got} vs {exp}");
         }
         let info = m.sequences.iter().find(|s| s.name == name).unwrap();
@@ -339,7 +361,14 @@ fn kitti_world_poses_times_and_calib_are_the_ground_truth() {
     assert_ne!(m.sequences[0].intrinsics, m.sequences[1].intrinsics);
     // --frames beyond a sequence's length renders it whole; the default is the whole sequence.
     assert_eq!(kitti_cfg(vec![4], 100_000, "32x104").frames_of(4), 271);
-    assert_eq!(SynthConfig { frames: None, ..kitti_cfg(vec![0], 2, "32x104") }.frames_of(0), 4541);
+    assert_eq!(
+        SynthConfig {
+            frames: None,
+            ..kitti_cfg(vec![0], 2, "32x104")
+        }
+        .frames_of(0),
+        4541
+    );
 }
 
 /// Frames sampled across all 11 sequences (evenly, plus each sequence's sharpest turns): depth >= 1 m
@@ -371,8 +400,14 @@ fn kitti_camera_is_never_inside_geometry() {
         ks.extend(turns.iter().take(6).map(|t| t.1));
         for k in ks {
             let f = render(&scene, &cam, &traj.pose(k));
-            assert!(f.depth.iter().all(|d| !d.is_nan()), "{seq:02}/{k}: NaN depth");
-            assert!(f.rgb.iter().all(|v| v.is_finite()), "{seq:02}/{k}: non-finite colour");
+            assert!(
+                f.depth.iter().all(|d| !d.is_nan()),
+                "{seq:02}/{k}: NaN depth"
+            );
+            assert!(
+                f.rgb.iter().all(|v| v.is_finite()),
+                "{seq:02}/{k}: non-finite colour"
+            );
             let near = f.depth.iter().filter(|&&d| d < 1.0).count();
             let ok = 1.0 - near as f64 / f.depth.len() as f64;
             worst = worst.min(ok);
@@ -400,7 +435,11 @@ fn kitti_true_relative_pose_beats_perturbed_ones() {
     let cam_size = (416, 128);
     let mut pairs = 0;
     let mut wins = 0;
-    for (seq, ks) in [(0usize, [100usize, 1300, 2500]), (9, [50, 700, 1400]), (5, [400, 1500, 2600])] {
+    for (seq, ks) in [
+        (0usize, [100usize, 1300, 2500]),
+        (9, [50, 700, 1400]),
+        (5, [400, 1500, 2600]),
+    ] {
         let n = kitti::FRAMES[seq];
         let (scene, traj) = build_kitti_sequence(2, seq, n).unwrap();
         let cam = Camera::kitti_sequence(seq, cam_size.0, cam_size.1);
@@ -415,8 +454,9 @@ fn kitti_true_relative_pose_beats_perturbed_ones() {
             let src = render(&scene, &cam, &traj.pose(t + 1));
             let truth = relative_pose(&poses[t + 1], &poses[t]);
             let err = |pose: &tch::Tensor| {
-                let rec = fogvo_warp::reconstruct(&image_tensor(&src), &depth_tensor(&tgt), pose, &k_t)
-                    .unwrap();
+                let rec =
+                    fogvo_warp::reconstruct(&image_tensor(&src), &depth_tensor(&tgt), pose, &k_t)
+                        .unwrap();
                 masked_l1(&rec.warped, &image_tensor(&tgt), &rec.valid).0
             };
             let e_true = err(&truth);
@@ -424,8 +464,8 @@ fn kitti_true_relative_pose_beats_perturbed_ones() {
             for yaw_deg in [-0.5f64, 0.5] {
                 let (s, c) = yaw_deg.to_radians().sin_cos();
                 let r = tch::Tensor::from_slice(&[
-                    c as f32, 0.0, s as f32, 0.0, 0.0, 1.0, 0.0, 0.0, -s as f32, 0.0, c as f32, 0.0, 0.0,
-                    0.0, 0.0, 1.0,
+                    c as f32, 0.0, s as f32, 0.0, 0.0, 1.0, 0.0, 0.0, -s as f32, 0.0, c as f32,
+                    0.0, 0.0, 0.0, 0.0, 1.0,
                 ])
                 .view([1, 4, 4]);
                 e_other.push(err(&r.matmul(&truth)));
@@ -445,7 +485,10 @@ fn kitti_true_relative_pose_beats_perturbed_ones() {
             }
         }
     }
-    assert!(wins * 10 >= pairs * 8, "true pose best on only {wins} of {pairs} pairs");
+    assert!(
+        wins * 10 >= pairs * 8,
+        "true pose best on only {wins} of {pairs} pairs"
+    );
 }
 
 /// The brightness statistic of issue 14 on clear frames: in [0.01, 0.04] with `kitti` illumination,
@@ -468,21 +511,35 @@ fn brightness_statistic_is_kitti_like_by_default_and_large_when_hard() {
             .map(|(k, f)| {
                 let lit = plan.apply(f.clone(), k).unwrap();
                 let n = (3 * lit.pixels()) as f64;
-                (0..3).map(|c| lit.channel(c).iter().map(|&v| f64::from(v)).sum::<f64>()).sum::<f64>() / n
+                (0..3)
+                    .map(|c| lit.channel(c).iter().map(|&v| f64::from(v)).sum::<f64>())
+                    .sum::<f64>()
+                    / n
             })
             .collect();
         illum::log_brightness_ratio_std(&means).unwrap()
     };
-    let (kitti, hard, none) = (stat(Illumination::Kitti), stat(Illumination::Hard), stat(Illumination::None));
+    let (kitti, hard, none) = (
+        stat(Illumination::Kitti),
+        stat(Illumination::Hard),
+        stat(Illumination::None),
+    );
     eprintln!("brightness statistic: kitti {kitti:.4}, hard {hard:.4}, none {none:.4}");
     assert!((0.01..=0.04).contains(&kitti), "kitti {kitti}");
     assert!(hard > 0.1, "hard {hard}");
     assert!(none < kitti, "none {none} vs kitti {kitti}");
     // Real KITTI: odometry 06 frames 0-4 in tests/data.
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/data/kitti/odometry_seq06/sequences/06/image_0");
-    let mut files: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().path()).collect();
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../tests/data/kitti/odometry_seq06/sequences/06/image_0");
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
     files.sort();
-    let means: Vec<f64> = files.iter().map(|p| illum::mean_brightness(p).unwrap()).collect();
+    let means: Vec<f64> = files
+        .iter()
+        .map(|p| illum::mean_brightness(p).unwrap())
+        .collect();
     let real = illum::log_brightness_ratio_std(&means).unwrap();
     eprintln!("real KITTI 06 frames 0-{}: {real:.4}", means.len() - 1);
     assert!((0.01..=0.04).contains(&real), "real {real}");
@@ -497,16 +554,36 @@ fn kitti_world_is_deterministic_and_refuses_a_resume_with_other_settings() {
     generate(&cfg, a.path(), false).unwrap();
     // A killed run: settings and one frame written, a temporary file left behind.
     std::fs::create_dir_all(b.path().join("sequences/10/depth")).unwrap();
-    std::fs::write(b.path().join(SETTINGS), serde_json::to_string(&cfg).unwrap()).unwrap();
+    std::fs::write(
+        b.path().join(SETTINGS),
+        serde_json::to_string(&cfg).unwrap(),
+    )
+    .unwrap();
     let stale = b.path().join("sequences/10/depth/000002.png.tmp");
     std::fs::write(&stale, b"partial").unwrap();
-    let other = SynthConfig { seed: 2, ..cfg.clone() };
+    let other = SynthConfig {
+        seed: 2,
+        ..cfg.clone()
+    };
     let err = generate(&other, b.path(), false).unwrap_err().to_string();
-    assert!(err.contains(SETTINGS) && err.contains("seed: 1 there, 2 requested"), "{err}");
-    let err = generate(&SynthConfig { illumination: Illumination::Hard, ..cfg.clone() }, b.path(), false)
-        .unwrap_err()
-        .to_string();
-    assert!(err.contains("illumination: \"kitti\" there, \"hard\" requested"), "{err}");
+    assert!(
+        err.contains(SETTINGS) && err.contains("seed: 1 there, 2 requested"),
+        "{err}"
+    );
+    let err = generate(
+        &SynthConfig {
+            illumination: Illumination::Hard,
+            ..cfg.clone()
+        },
+        b.path(),
+        false,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        err.contains("illumination: \"kitti\" there, \"hard\" requested"),
+        "{err}"
+    );
     // Nothing was written by the refused runs.
     assert!(!b.path().join("poses").exists());
     generate(&cfg, b.path(), false).unwrap();
@@ -519,7 +596,11 @@ fn kitti_world_is_deterministic_and_refuses_a_resume_with_other_settings() {
         "sequences/10/times.txt",
         "sequences/10/calib.txt",
     ] {
-        assert_eq!(std::fs::read(a.path().join(f)).unwrap(), std::fs::read(b.path().join(f)).unwrap(), "{f}");
+        assert_eq!(
+            std::fs::read(a.path().join(f)).unwrap(),
+            std::fs::read(b.path().join(f)).unwrap(),
+            "{f}"
+        );
     }
     // Another seed renders another scene.
     let c = tempfile::tempdir().unwrap();
@@ -549,7 +630,15 @@ fn parse_args(extra: &[&str]) -> Result<SynthConfig, String> {
 fn synth_arguments_are_bounded_and_parsed() {
     let e = parse_args(&["--size", "100000x100000"]).unwrap_err();
     assert!(e.contains("--size") && e.contains("at most"), "{e}");
-    let e = parse_args(&["--trajectory", "grid", "--sequences", "1000000", "--frames", "1000000"]).unwrap_err();
+    let e = parse_args(&[
+        "--trajectory",
+        "grid",
+        "--sequences",
+        "1000000",
+        "--frames",
+        "1000000",
+    ])
+    .unwrap_err();
     assert!(e.contains("--sequences"), "{e}");
     let e = parse_args(&["--trajectory", "grid", "--frames", "1000000"]).unwrap_err();
     assert!(e.contains("--frames"), "{e}");
@@ -563,12 +652,32 @@ fn synth_arguments_are_bounded_and_parsed() {
     assert_eq!(d.trajectory, Trajectory::Kitti);
     assert_eq!(d.sequences, (0..11).collect::<Vec<_>>());
     assert_eq!((d.frames, d.illumination), (None, Illumination::Kitti));
-    assert_eq!(parse_args(&["--sequences", "3"]).unwrap().sequences, vec![0, 1, 2]);
-    assert_eq!(parse_args(&["--sequences", "00,09,10"]).unwrap().sequences, vec![0, 9, 10]);
-    assert_eq!(parse_args(&["--sequences", "05"]).unwrap().sequences, vec![5]);
-    assert_eq!(parse_args(&["--sequences", "10,"]).unwrap().sequences, vec![10]);
-    assert_eq!(parse_args(&["--no-illumination"]).unwrap().illumination, Illumination::None);
-    assert_eq!(parse_args(&["--illumination", "hard"]).unwrap().illumination, Illumination::Hard);
+    assert_eq!(
+        parse_args(&["--sequences", "3"]).unwrap().sequences,
+        vec![0, 1, 2]
+    );
+    assert_eq!(
+        parse_args(&["--sequences", "00,09,10"]).unwrap().sequences,
+        vec![0, 9, 10]
+    );
+    assert_eq!(
+        parse_args(&["--sequences", "05"]).unwrap().sequences,
+        vec![5]
+    );
+    assert_eq!(
+        parse_args(&["--sequences", "10,"]).unwrap().sequences,
+        vec![10]
+    );
+    assert_eq!(
+        parse_args(&["--no-illumination"]).unwrap().illumination,
+        Illumination::None
+    );
+    assert_eq!(
+        parse_args(&["--illumination", "hard"])
+            .unwrap()
+            .illumination,
+        Illumination::Hard
+    );
     assert!(parse_args(&["--sequences", "09,x"]).is_err());
 }
 
@@ -582,7 +691,11 @@ fn mean_odometry_snippet_ate_on_kitti_09_10() {
     std::fs::create_dir_all(root.join("poses")).unwrap();
     for seq in 0..kitti::KITTI_SEQUENCES {
         let name = sequence_name(seq);
-        std::fs::write(root.join(format!("poses/{name}.txt")), kitti::POSES_TXT[seq]).unwrap();
+        std::fs::write(
+            root.join(format!("poses/{name}.txt")),
+            kitti::POSES_TXT[seq],
+        )
+        .unwrap();
         let sdir = root.join("sequences").join(&name);
         std::fs::create_dir_all(sdir.join("image_2")).unwrap();
         std::fs::write(sdir.join("times.txt"), kitti::TIMES_TXT[seq]).unwrap();
@@ -593,9 +706,22 @@ fn mean_odometry_snippet_ate_on_kitti_09_10() {
     }
     let train: Vec<String> = (0..9).map(sequence_name).collect();
     for (name, want) in [("09", 0.0323), ("10", 0.0237)] {
-        let r = crate::eval::eval_constant_velocity(&root, &train, "image_2", name, &dir.path().join("out"))
-            .unwrap();
-        eprintln!("mean odometry {name}: snippet ATE {:.5} +- {:.5} ({} snippets)", r.ate.mean, r.ate.std, r.ate.count);
-        assert!((r.ate.mean - want).abs() < 5e-5, "{name}: {} vs {want}", r.ate.mean);
+        let r = crate::eval::eval_constant_velocity(
+            &root,
+            &train,
+            "image_2",
+            name,
+            &dir.path().join("out"),
+        )
+        .unwrap();
+        eprintln!(
+            "mean odometry {name}: snippet ATE {:.5} +- {:.5} ({} snippets)",
+            r.ate.mean, r.ate.std, r.ate.count
+        );
+        assert!(
+            (r.ate.mean - want).abs() < 5e-5,
+            "{name}: {} vs {want}",
+            r.ate.mean
+        );
     }
 }

@@ -61,17 +61,13 @@ impl Footprint {
     /// Separating-axis overlap test of two oriented rectangles.
     fn overlaps(&self, o: &Footprint) -> bool {
         let (ca, cb) = (self.corners(), o.corners());
-        for axis in [
-            self.a,
-            [-self.a[1], self.a[0]],
-            o.a,
-            [-o.a[1], o.a[0]],
-        ] {
+        for axis in [self.a, [-self.a[1], self.a[0]], o.a, [-o.a[1], o.a[0]]] {
             let proj = |cs: &[[f32; 2]; 4]| {
-                cs.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), p| {
-                    let v = p[0] * axis[0] + p[1] * axis[1];
-                    (lo.min(v), hi.max(v))
-                })
+                cs.iter()
+                    .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), p| {
+                        let v = p[0] * axis[0] + p[1] * axis[1];
+                        (lo.min(v), hi.max(v))
+                    })
             };
             let (a0, a1) = proj(&ca);
             let (b0, b1) = proj(&cb);
@@ -185,7 +181,14 @@ fn frame_at(roads: &RoadNet, s: f32) -> ([f32; 2], [f32; 2], [f32; 2]) {
 
 /// Footprint of an object centred `lat` m to side `side` (+1 right, -1 left) of the centreline at arc
 /// `s`, `len` m along the street and `width` m across.
-fn street_footprint(roads: &RoadNet, s: f32, side: f32, lat: f32, len: f32, width: f32) -> Footprint {
+fn street_footprint(
+    roads: &RoadNet,
+    s: f32,
+    side: f32,
+    lat: f32,
+    len: f32,
+    width: f32,
+) -> Footprint {
     let (p, d, r) = frame_at(roads, s);
     Footprint {
         c: [p[0] + side * lat * r[0], p[1] + side * lat * r[1]],

@@ -12,7 +12,8 @@ use image::codecs::png::{CompressionType, FilterType, PngEncoder};
 use super::path::CameraPath;
 use super::render::{Camera, render};
 use super::{
-    Drive, FRAME_PERIOD, ImageSize, SKY_FOG_DEPTH, STEREO_BASELINE, SequenceWorld, SynthConfig, kitti,
+    Drive, FRAME_PERIOD, ImageSize, SKY_FOG_DEPTH, STEREO_BASELINE, SequenceWorld, SynthConfig,
+    kitti,
 };
 
 /// KITTI depth PNG scale: stored value = metres x 256.
@@ -72,7 +73,8 @@ pub fn rgb_png_mean(img: &PlanarRgb) -> Result<(Vec<u8>, f64)> {
         px[1] = q(g);
         px[2] = q(b);
     }
-    let mean = data.iter().map(|&v| u64::from(v)).sum::<u64>() as f64 / (255.0 * data.len().max(1) as f64);
+    let mean =
+        data.iter().map(|&v| u64::from(v)).sum::<u64>() as f64 / (255.0 * data.len().max(1) as f64);
     let png = encode_png(
         img.width(),
         img.height(),
