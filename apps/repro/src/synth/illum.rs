@@ -149,7 +149,7 @@ impl SequenceIllumination {
 /// The statistic of issue 14: the standard deviation of `ln(m_{k+1} / m_k)`, `m_k` the mean brightness
 /// of frame `k` (all pixels and channels). `None` for fewer than three frames or a black frame.
 pub fn log_brightness_ratio_std(means: &[f64]) -> Option<f64> {
-    if means.len() < 3 || means.iter().any(|&m| !(m > 0.0)) {
+    if means.len() < 3 || means.iter().any(|&m| m.is_nan() || m <= 0.0) {
         return None;
     }
     let r: Vec<f64> = means.windows(2).map(|w| (w[1] / w[0]).ln()).collect();

@@ -302,12 +302,12 @@ fn kitti_world_poses_times_and_calib_are_the_ground_truth() {
         let gt = KittiTrajectory::load(seq, 5).unwrap();
         assert_eq!(rows.len(), 5);
         for (k, r) in rows.iter().enumerate() {
-            for i in 0..12 {
+            assert_eq!(r.len(), 12, "{name} frame {k}");
+            for (i, &v) in r.iter().enumerate().take(12) {
                 let g = gt.poses[k][(i / 4, i % 4)];
                 assert!(
-                    (r[i] - g).abs() <= 1e-6,
-                    "{name} frame {k} entry {i}: {} vs {g}",
-                    r[i]
+                    (v - g).abs() <= 1e-6,
+                    "{name} frame {k} entry {i}: {v} vs {g}"
                 );
             }
         }
