@@ -3,7 +3,9 @@
 //!
 //! Each prints a readable table, or with `--json` one JSON object whose keys are part of the interface.
 //! Bad input is a [`CliError`] whose message names the file and line; nothing is written on error, and
-//! every output file is written atomically.
+//! every output file is written atomically. Poses must hold rotations (orthonormal to
+//! [`ROTATION_TOLERANCE`], det +1). A prediction that covers only part of the ground truth is scored
+//! with a warning on stderr giving the counts, or refused with `--strict`.
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -14,9 +16,10 @@ use serde::Serialize;
 use crate::MetricsError;
 use crate::depth::{Crop, DEFAULT_DEPTH_CAP_M, DepthEvalConfig, evaluate_depth_dirs};
 use crate::odometry::{Alignment, evaluate_trajectory};
-use crate::poses::{read_kitti_poses, read_times};
+use crate::poses::{ROTATION_TOLERANCE, read_kitti_poses, read_times};
 use crate::snippets::{
-    DEFAULT_SNIPPET_LENGTH, evaluate_snippet_dirs, sfmlearner_gt_snippets, write_snippets,
+    DEFAULT_SNIPPET_LENGTH, evaluate_snippet_dirs_with_coverage, sfmlearner_gt_snippets,
+    write_snippets,
 };
 
 /// The evaluation subcommands.
@@ -47,6 +50,10 @@ pub struct EvalTrajArgs {
     /// Print one JSON object instead of a table.
     #[arg(long)]
     pub json: bool,
+    /// Refuse a prediction that covers only part of the ground-truth frames (else: a warning with
+    /// the counts on stderr).
+    #[arg(long)]
+    pub strict: bool,
 }
 
 /// Arguments of `snippets`.
@@ -78,6 +85,10 @@ pub struct EvalSnippetsArgs {
     /// Print one JSON object instead of a table.
     #[arg(long)]
     pub json: bool,
+    /// Refuse predictions that cover only part of the ground truth (missing snippets, or snippets
+    /// with fewer frames than their ground truth); else a warning with the counts on stderr.
+    #[arg(long)]
+    pub strict: bool,
 }
 
 /// Arguments of `eval-depth`.
@@ -137,13 +148,35 @@ fn opt(v: Option<f64>) -> String {
     )
 }
 
+/// A partial evaluation: refused under `--strict`, else reported on stderr with the counts.
+fn partial(what: String, detail: String, strict: bool) -> Result<(), CliError> {
+    if strict {
+        return Err(MetricsError::Partial { what, detail }.into());
+    }
+    eprintln!("warning: partial evaluation of {what}: {detail} (--strict refuses this)");
+    Ok(())
+}
+
 /// Runs one subcommand, writing its report to `out` (the report is computed fully before anything is written).
 pub fn run_with_output(cmd: &EvalCommand, out: &mut dyn Write) -> Result<(), CliError> {
     match cmd {
         EvalCommand::EvalTraj(a) => {
             let gt = read_kitti_poses(&a.gt)?;
             let pred = read_kitti_poses(&a.pred)?;
+            gt.check_rotations(ROTATION_TOLERANCE)?;
+            pred.check_rotations(ROTATION_TOLERANCE)?;
             let ev = evaluate_trajectory(&gt, &pred, a.align)?;
+            if pred.len() < gt.len() {
+                partial(
+                    format!("{} vs {}", a.pred.display(), a.gt.display()),
+                    format!(
+                        "{} of {} ground-truth frames have a predicted pose",
+                        pred.len(),
+                        gt.len()
+                    ),
+                    a.strict,
+                )?;
+            }
             if a.json {
                 print_json(out, &ev.metrics)?;
             } else {
@@ -188,7 +221,14 @@ pub fn run_with_output(cmd: &EvalCommand, out: &mut dyn Write) -> Result<(), Cli
             )?;
         }
         EvalCommand::EvalSnippets(a) => {
-            let s = evaluate_snippet_dirs(&a.gt, &a.pred)?;
+            let (s, coverage) = evaluate_snippet_dirs_with_coverage(&a.gt, &a.pred)?;
+            if !coverage.is_complete() {
+                partial(
+                    format!("{} vs {}", a.pred.display(), a.gt.display()),
+                    coverage.describe(),
+                    a.strict,
+                )?;
+            }
             if a.json {
                 print_json(out, &s)?;
             } else {

@@ -16,7 +16,8 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::snippets::list_files;
-use crate::{MetricsError, Result, write_atomic};
+use crate::fsutil::write_atomic;
+use crate::{MetricsError, Result};
 
 /// Lower bound of valid depth, and the lower clamp of predictions (m).
 pub const MIN_DEPTH_M: f64 = 1e-3;

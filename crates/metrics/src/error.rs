@@ -72,6 +72,24 @@ pub enum MetricsError {
         /// 1-based line number.
         line: usize,
     },
+    /// The rotation part of a pose is not a rotation matrix (not orthonormal, or a reflection).
+    #[error("{}:{line}: the rotation is not a rotation matrix: {reason}", .path.display())]
+    NotRotation {
+        /// The file.
+        path: PathBuf,
+        /// 1-based line number.
+        line: usize,
+        /// Which test failed, with the measured value and the tolerance.
+        reason: String,
+    },
+    /// The inputs cover only part of each other and the caller asked for all (`--strict`).
+    #[error("{what}: partial evaluation refused (--strict): {detail}")]
+    Partial {
+        /// What was evaluated.
+        what: String,
+        /// The counts.
+        detail: String,
+    },
     /// A file holds no data line.
     #[error("{}: no data lines", .path.display())]
     Empty {

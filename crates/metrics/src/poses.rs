@@ -15,7 +15,8 @@ use std::path::{Path, PathBuf};
 
 use nalgebra::{Matrix4, Quaternion, Vector3};
 
-use crate::{MetricsError, Result, write_atomic};
+use crate::fsutil::write_atomic;
+use crate::{MetricsError, Result};
 
 /// Numbers on a KITTI pose line without a frame index.
 pub const KITTI_POSE_VALUES: usize = 12;
@@ -216,6 +217,36 @@ pub fn parse_kitti_poses(text: &str, path: &Path) -> Result<Trajectory> {
         entries,
         indexed,
     })
+}
+
+/// Largest entry of `|R^T R - I|` accepted for the rotation part `R` of a pose ([`check_rotations`]).
+/// Poses written with 6 significant digits (KITTI's ground truth) are orthonormal to about 1e-6.
+pub const ROTATION_TOLERANCE: f64 = 1e-3;
+
+impl Trajectory {
+    /// Checks that every pose's `3x3` part `R` is a rotation: `max |R^T R - I| <= tol` (orthonormal)
+    /// and `det R > 0` (not a reflection). The error names the file and line of the first that is not.
+    pub fn check_rotations(&self, tol: f64) -> Result<()> {
+        for e in &self.entries {
+            let r = e.pose.fixed_view::<3, 3>(0, 0).into_owned();
+            let dev = (r.transpose() * r - nalgebra::Matrix3::identity()).amax();
+            let fail = |reason: String| MetricsError::NotRotation {
+                path: self.source.clone(),
+                line: e.line,
+                reason,
+            };
+            if dev.is_nan() || dev > tol {
+                return Err(fail(format!(
+                    "max |R^T R - I| = {dev:.3e} exceeds the tolerance {tol:.0e}"
+                )));
+            }
+            let det = r.determinant();
+            if det <= 0.0 {
+                return Err(fail(format!("det R = {det:.6} (a reflection), need +1")));
+            }
+        }
+        Ok(())
+    }
 }
 
 /// Formats poses as KITTI lines (12 numbers, shortest round-trip decimal form).

@@ -27,7 +27,8 @@ use serde::Serialize;
 
 use crate::align::least_squares_scale;
 use crate::poses::{Trajectory, TumPose, read_tum};
-use crate::{MetricsError, Result, write_atomic};
+use crate::fsutil::write_atomic;
+use crate::{MetricsError, Result};
 
 /// Maximum timestamp difference for two snippet lines to match (s), as SfMLearner's `associate`.
 pub const SNIPPET_MATCH_MAX_DT_S: f64 = 0.01;
@@ -346,14 +347,16 @@ pub fn summarize_ate(values: &[f64]) -> Result<SnippetAteSummary> {
     })
 }
 
-/// Sorted `*.ext` files of a directory.
+/// Sorted `*.ext` files of a directory; hidden names (`.NAME...`, the temporaries of a killed
+/// writer) are skipped.
 pub(crate) fn list_files(dir: &Path, ext: &str) -> Result<Vec<PathBuf>> {
     let rd = std::fs::read_dir(dir).map_err(|e| MetricsError::io(dir, e))?;
     let mut files = Vec::new();
     for entry in rd {
         let entry = entry.map_err(|e| MetricsError::io(dir, e))?;
         let path = entry.path();
-        if path.is_file() && path.extension().is_some_and(|e| e == ext) {
+        let hidden = entry.file_name().to_string_lossy().starts_with('.');
+        if !hidden && path.is_file() && path.extension().is_some_and(|e| e == ext) {
             files.push(path);
         }
     }
@@ -367,11 +370,62 @@ pub(crate) fn list_files(dir: &Path, ext: &str) -> Result<Vec<PathBuf>> {
     Ok(files)
 }
 
+/// How much of the ground truth an `eval-snippets` run covered.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct SnippetCoverage {
+    /// Ground-truth snippet files in the ground-truth directory.
+    pub gt_snippets: usize,
+    /// Of those, how many have a prediction (the number averaged).
+    pub predicted: usize,
+    /// Predictions that match fewer frames (by time) than their ground-truth snippet has:
+    /// `(file name, matched frames, ground-truth frames)`.
+    pub short: Vec<(String, usize, usize)>,
+}
+
+impl SnippetCoverage {
+    /// Whether every ground-truth snippet was predicted with all its frames.
+    pub fn is_complete(&self) -> bool {
+        self.predicted == self.gt_snippets && self.short.is_empty()
+    }
+
+    /// The counts in words, e.g. `2 of 5 ground-truth snippets predicted; 1 short: 000003.txt (3 of 5 frames)`.
+    pub fn describe(&self) -> String {
+        let mut s = format!(
+            "{} of {} ground-truth snippets predicted",
+            self.predicted, self.gt_snippets
+        );
+        if !self.short.is_empty() {
+            let list: Vec<String> = self
+                .short
+                .iter()
+                .take(5)
+                .map(|(n, m, g)| format!("{n} ({m} of {g} frames)"))
+                .collect();
+            let more = if self.short.len() > 5 { ", ..." } else { "" };
+            s.push_str(&format!(
+                "; {} short: {}{more}",
+                self.short.len(),
+                list.join(", ")
+            ));
+        }
+        s
+    }
+}
+
 /// Evaluates every predicted snippet `pred_dir/*.txt` against `gt_dir/<same name>` and summarises the ATEs.
 ///
 /// Unlike SfMLearner's `eval_pose.py`, which skips them silently, a prediction without a ground-truth file or
 /// with fewer than two time-matched frames is an error naming the file, and an ATE of exactly 0 is counted.
 pub fn evaluate_snippet_dirs(gt_dir: &Path, pred_dir: &Path) -> Result<SnippetAteSummary> {
+    evaluate_snippet_dirs_with_coverage(gt_dir, pred_dir).map(|(s, _)| s)
+}
+
+/// [`evaluate_snippet_dirs`], and how much of the ground truth it covered ([`SnippetCoverage`]): the
+/// ground-truth snippets without a prediction and the predictions shorter than their ground truth.
+pub fn evaluate_snippet_dirs_with_coverage(
+    gt_dir: &Path,
+    pred_dir: &Path,
+) -> Result<(SnippetAteSummary, SnippetCoverage)> {
     let preds = list_files(pred_dir, "txt")?;
     if !gt_dir.is_dir() {
         return Err(MetricsError::io(
@@ -379,7 +433,7 @@ pub fn evaluate_snippet_dirs(gt_dir: &Path, pred_dir: &Path) -> Result<SnippetAt
             std::io::Error::new(std::io::ErrorKind::NotFound, "not a directory"),
         ));
     }
-    let ates: Vec<f64> = preds
+    let ates = preds
         .par_iter()
         .map(|pred_path| {
             let name = pred_path.file_name().unwrap_or_default();
@@ -392,8 +446,25 @@ pub fn evaluate_snippet_dirs(gt_dir: &Path, pred_dir: &Path) -> Result<SnippetAt
             }
             let gt = read_tum(&gt_path)?;
             let pred = read_tum(pred_path)?;
-            snippet_ate(&gt, &pred, pred_path)
+            let ta: Vec<f64> = gt.iter().map(|p| p.time).collect();
+            let tb: Vec<f64> = pred.iter().map(|p| p.time).collect();
+            let matched = associate(&ta, &tb, SNIPPET_MATCH_MAX_DT_S).len();
+            let short = (matched < gt.len()).then(|| {
+                (
+                    name.to_string_lossy().into_owned(),
+                    matched,
+                    gt.len(),
+                )
+            });
+            Ok((snippet_ate(&gt, &pred, pred_path)?, short))
         })
-        .collect::<Result<_>>()?;
-    summarize_ate(&ates)
+        .collect::<Result<Vec<(f64, Option<(String, usize, usize)>)>>>()?;
+    let gt_snippets = list_files(gt_dir, "txt").map_or(0, |v| v.len());
+    let coverage = SnippetCoverage {
+        gt_snippets,
+        predicted: ates.len(),
+        short: ates.iter().filter_map(|(_, s)| s.clone()).collect(),
+    };
+    let values: Vec<f64> = ates.iter().map(|(a, _)| *a).collect();
+    Ok((summarize_ate(&values)?, coverage))
 }

@@ -20,16 +20,36 @@ struct Cli {
     command: EvalCommand,
 }
 
-fn main() -> ExitCode {
-    let cli = Cli::parse();
+/// Parses `args` (program name first), runs the subcommand and returns the exit status: 0, 1 for
+/// bad input (the message, naming the file and line, on stderr), 2 for a usage error.
+fn run_cli<I, T>(args: I) -> i32
+where
+    I: IntoIterator<Item = T>,
+    T: Into<std::ffi::OsString> + Clone,
+{
+    let cli = match Cli::try_parse_from(args) {
+        Ok(cli) => cli,
+        Err(e) => {
+            let _ = e.print();
+            return e.exit_code();
+        }
+    };
     match run(&cli.command) {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(()) => 0,
         Err(e) => {
             eprintln!("fogvo-eval: error: {e}");
-            ExitCode::FAILURE
+            1
         }
     }
 }
+
+fn main() -> ExitCode {
+    ExitCode::from(u8::try_from(run_cli(std::env::args_os())).unwrap_or(1))
+}
+
+#[cfg(test)]
+#[path = "../tests/fogvo_eval_bin.rs"]
+mod bad_input;
 
 #[cfg(test)]
 mod tests {

@@ -6,6 +6,7 @@ mod align;
 mod cli;
 mod common;
 mod depth;
+mod fuzz;
 mod odometry;
 mod poses;
 mod snippets;
