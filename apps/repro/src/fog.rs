@@ -15,13 +15,11 @@
 //! `--intrinsics fx,fy,cx,cy` or the JSON's P2.
 
 use crate::kitti::calib::intrinsics_from_projection;
-use crate::kitti::images::{
-    load_depth_png, load_rgb, save_depth_png, save_rgb_png, save_unit_png16,
-};
+use crate::fsutil::{remove_stale_temps_tree, write_all_atomic, write_atomic};
+use crate::kitti::images::{depth_png_bytes, load_depth_png, load_rgb, rgb_png_bytes, unit_png16_bytes};
 use crate::kitti::layout::{OdometrySequence, RawDrive};
 use crate::kitti::object::ObjectCalib;
 use crate::kitti::velodyne::{read_velodyne, sparse_depth};
-use crate::kitti::{atomic_write, atomic_write_bytes};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use fogvo_haze::{
@@ -192,16 +190,23 @@ fn run_single(image: &Path, args: &FogArgs) -> Result<()> {
     let depth = densify(sparse)?;
     let params = args.fog_params()?;
     let frame = synthesize_fog(&clear, &depth, &intr, &params)?;
-    save_rgb_png(&args.out, &frame.foggy, gray_input)?;
+    // Every output is encoded first and written as one group: an output that cannot be written
+    // (say --save-depth into a read-only folder) leaves none of the others behind.
+    let mut files = vec![(
+        args.out.clone(),
+        rgb_png_bytes(&args.out, &frame.foggy, gray_input)?,
+    )];
     if let Some(p) = &args.save_depth {
-        save_depth_png(p, &depth)?;
+        files.push((p.clone(), depth_png_bytes(p, &depth)?));
     }
     if let Some(p) = &args.save_transmission {
-        save_unit_png16(p, &frame.transmission)?;
+        files.push((p.clone(), unit_png16_bytes(p, &frame.transmission)?));
     }
     if let Some(p) = &args.compare {
-        save_rgb_png(p, &compare_panel(&clear, &depth, &frame.foggy)?, false)?;
+        let panel = compare_panel(&clear, &depth, &frame.foggy)?;
+        files.push((p.clone(), rgb_png_bytes(p, &panel, false)?));
     }
+    write_all_atomic(&files)?;
     let [r, g, b] = frame.airlight;
     println!(
         "{} -> {}: beta {} 1/m, airlight [{r:.4}, {g:.4}, {b:.4}]",
@@ -274,17 +279,24 @@ fn sibling(dir: &Path, suffix: &str) -> PathBuf {
 
 fn copy_file(src: &Path, dst: &Path) -> Result<()> {
     let bytes = std::fs::read(src).with_context(|| format!("{}: cannot read", src.display()))?;
-    atomic_write_bytes(dst, &bytes)
+    write_atomic(dst, &bytes)
 }
 
-/// Enumerates the frames of an odometry or raw tree, copying calibration, times and poses.
-fn plan(
-    root: &Path,
-    out: &Path,
-    args: &FogArgs,
-    velodyne: bool,
-) -> Result<(String, Vec<FrameJob>)> {
+/// What a dataset run will do, found before anything is written.
+struct Plan {
+    /// `odometry` or `raw`.
+    layout: String,
+    /// Every frame.
+    jobs: Vec<FrameJob>,
+    /// Calibration, times and poses to copy: (source, destination).
+    copies: Vec<(PathBuf, PathBuf)>,
+}
+
+/// Enumerates the frames of an odometry or raw tree and the calibration, times and poses to copy,
+/// reading (and so checking) every calibration; writes nothing.
+fn plan(root: &Path, out: &Path, args: &FogArgs, velodyne: bool) -> Result<Plan> {
     let mut jobs = Vec::new();
+    let mut copies = Vec::new();
     let wanted = |c: usize| args.cameras.as_ref().is_none_or(|cs| cs.contains(&c));
     if root.join("sequences").is_dir() {
         let names = match &args.sequences {
@@ -298,14 +310,14 @@ fn plan(
             for f in ["calib.txt", "times.txt"] {
                 let src = seq.dir().join(f);
                 if src.is_file() {
-                    copy_file(&src, &out.join(&rel_seq).join(f))?;
+                    copies.push((src, out.join(&rel_seq).join(f)));
                 }
             }
             if seq.poses_path().is_file() {
-                copy_file(
-                    &seq.poses_path(),
-                    &out.join("poses").join(format!("{name}.txt")),
-                )?;
+                copies.push((
+                    seq.poses_path(),
+                    out.join("poses").join(format!("{name}.txt")),
+                ));
             }
             for cam in seq.cameras().into_iter().filter(|&c| wanted(c)) {
                 let intrinsics = calib
@@ -327,7 +339,11 @@ fn plan(
                 }
             }
         }
-        return Ok(("odometry".into(), jobs));
+        return Ok(Plan {
+            layout: "odometry".into(),
+            jobs,
+            copies,
+        });
     }
     let drives = RawDrive::list(root)?;
     if drives.is_empty() {
@@ -349,7 +365,7 @@ fn plan(
         ] {
             let src = drive.date_dir.join(f);
             if src.is_file() {
-                copy_file(&src, &out.join(&date).join(f))?;
+                copies.push((src, out.join(&date).join(f)));
             }
         }
         if let Some(seqs) = &args.sequences {
@@ -364,7 +380,7 @@ fn plan(
                 .join(format!("image_0{cam}"))
                 .join("timestamps.txt");
             if ts.is_file() {
-                copy_file(&ts, &out.join(&rel).join("timestamps.txt"))?;
+                copies.push((ts, out.join(&rel).join("timestamps.txt")));
             }
             let intrinsics = drive.intrinsics(cam)?;
             let velo_m = if velodyne {
@@ -383,7 +399,11 @@ fn plan(
             }
         }
     }
-    Ok(("raw".into(), jobs))
+    Ok(Plan {
+        layout: "raw".into(),
+        jobs,
+        copies,
+    })
 }
 
 /// Output paths of one frame: foggy image, transmission, airlight.
@@ -430,53 +450,138 @@ fn process(
     let frame = synthesize_fog(&clear, &depth, &job.intrinsics, params)
         .with_context(|| format!("{}", src.display()))?;
     let [img_p, t_p, a_p] = outputs(out, job);
-    save_rgb_png(&img_p, &frame.foggy, gray)?;
-    save_unit_png16(&t_p, &frame.transmission)?;
     let [r, g, b] = frame.airlight;
-    // the airlight file is written last: its presence marks the frame finished
-    atomic_write(&a_p, |tmp| {
-        std::fs::write(tmp, format!("{r:.6} {g:.6} {b:.6}\n"))
-            .with_context(|| format!("{}: cannot write", tmp.display()))
-    })
+    crate::fsutil::fault_point("fog.frame");
+    // one group, renamed in this order: the airlight file comes last, its presence marks the frame
+    // finished
+    write_all_atomic(&[
+        (img_p.clone(), rgb_png_bytes(&img_p, &frame.foggy, gray)?),
+        (t_p.clone(), unit_png16_bytes(&t_p, &frame.transmission)?),
+        (a_p, format!("{r:.6} {g:.6} {b:.6}\n").into_bytes()),
+    ])
+}
+
+/// The inputs a frame will read besides its image: its depth PNG or velodyne scan.
+fn depth_input(job: &FrameJob, source: &DepthSource) -> Option<PathBuf> {
+    match source {
+        DepthSource::Velodyne => job.velo.as_ref().map(|(bin, _)| bin.clone()),
+        DepthSource::Dir(d) => Some(d.join(&job.rel_dir).join(format!("{}.png", job.id))),
+    }
+}
+
+/// The manifest keys that describe how frames are fogged: a tree holds frames of one setting only.
+const SETTING_KEYS: [&str; 5] = ["layout", "beta_per_m", "airlight", "refine", "depth"];
+
+/// `v` with every non-integer number rounded to `f32` and written in its shortest form (the settings
+/// are `f32`; earlier builds recorded them widened, `0.019999999552965164` for 0.02).
+fn f32_numbers(v: &serde_json::Value) -> serde_json::Value {
+    use serde_json::Value;
+    match v {
+        Value::Number(n) if !(n.is_i64() || n.is_u64()) => n
+            .as_f64()
+            .and_then(|x| (x as f32).to_string().parse::<f64>().ok())
+            .and_then(serde_json::Number::from_f64)
+            .map_or_else(|| v.clone(), Value::Number),
+        Value::Array(a) => Value::Array(a.iter().map(f32_numbers).collect()),
+        Value::Object(o) => Value::Object(
+            o.iter()
+                .map(|(k, x)| (k.clone(), f32_numbers(x)))
+                .collect(),
+        ),
+        _ => v.clone(),
+    }
+}
+
+/// Refuses to add frames to `out` when its manifest records other settings (naming each key with
+/// both values), or when it holds finished frames but no manifest (their settings are unknown).
+fn check_settings(out: &Path, manifest: &serde_json::Value, done_frames: usize) -> Result<()> {
+    let path = out.join(MANIFEST_NAME);
+    if !path.is_file() {
+        if done_frames > 0 {
+            bail!(
+                "{}: {done_frames} frames are already fogged but there is no {MANIFEST_NAME}, so their \
+                 settings are unknown; remove the folder or use another --out",
+                out.display()
+            );
+        }
+        return Ok(());
+    }
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("{}: cannot read", path.display()))?;
+    let old: serde_json::Value = serde_json::from_str(&text)
+        .with_context(|| format!("{}: not JSON", path.display()))?;
+    let old = f32_numbers(&old);
+    // the new settings go through the same text round trip as the recorded ones
+    let new = f32_numbers(&serde_json::from_str(&serde_json::to_string(manifest)?)?);
+    let diffs: Vec<String> = SETTING_KEYS
+        .iter()
+        .filter(|k| old.get(**k) != new.get(**k))
+        .map(|k| {
+            let show = |v: Option<&serde_json::Value>| {
+                v.map_or_else(|| "(absent)".to_string(), |v| v.to_string())
+            };
+            format!(
+                "{k}: recorded {}, this run {}",
+                show(old.get(*k)),
+                show(new.get(*k))
+            )
+        })
+        .collect();
+    if !diffs.is_empty() {
+        bail!(
+            "{}: this tree was fogged with other settings ({}); rerun with the recorded settings, \
+             or use another --out",
+            path.display(),
+            diffs.join("; ")
+        );
+    }
+    Ok(())
 }
 
 fn run_dataset(root: &Path, args: &FogArgs) -> Result<()> {
     let params = args.fog_params()?;
     let source = match args.depth.as_deref() {
         None | Some("velodyne") => DepthSource::Velodyne,
-        Some(d) => DepthSource::Dir(PathBuf::from(d)),
+        Some(d) => {
+            let d = PathBuf::from(d);
+            if !d.is_dir() {
+                bail!(
+                    "--depth {}: not a folder (give `velodyne` or a folder of depth PNGs)",
+                    d.display()
+                );
+            }
+            DepthSource::Dir(d)
+        }
     };
     let out = &args.out;
-    std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create", out.display()))?;
-    let (layout, jobs) = plan(root, out, args, matches!(source, DepthSource::Velodyne))?;
+    // Everything is read and checked before the first write: the layout, every calibration, and
+    // that each frame's depth input exists.
+    let Plan {
+        layout,
+        jobs,
+        copies,
+    } = plan(root, out, args, matches!(source, DepthSource::Velodyne))?;
     if jobs.is_empty() {
         bail!("{}: no frames found", root.display());
     }
-    let todo: Vec<&FrameJob> = jobs
-        .iter()
-        .filter(|j| !outputs(out, j).iter().all(|p| p.is_file()))
-        .collect();
-    let skipped = jobs.len() - todo.len();
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(args.jobs.unwrap_or(0))
-        .build()
-        .context("cannot start worker threads")?;
-    let bar = ProgressBar::new(todo.len() as u64);
-    bar.set_style(
-        ProgressStyle::with_template("fog {bar:40} {pos}/{len} frames {per_sec} eta {eta}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
-    let done = AtomicUsize::new(0);
-    pool.install(|| {
-        todo.par_iter().try_for_each(|job| {
-            process(root, out, job, &source, &params)?;
-            done.fetch_add(1, Ordering::Relaxed);
-            bar.inc(1);
-            Ok::<(), anyhow::Error>(())
-        })
-    })?;
-    bar.finish_and_clear();
-    let manifest = serde_json::json!({
+    for job in &jobs {
+        if let Some(p) = depth_input(job, &source) {
+            if !p.is_file() {
+                let img = root.join(&job.rel_dir).join(format!("{}.png", job.id));
+                bail!(
+                    "{}: no depth input for {} (nothing written)",
+                    p.display(),
+                    img.display()
+                );
+            }
+        }
+    }
+    let done_before = |jobs: &[FrameJob]| {
+        jobs.iter()
+            .filter(|j| outputs(out, j).iter().all(|p| p.is_file()))
+            .count()
+    };
+    let mut manifest = serde_json::json!({
         "tool": "repro fog",
         "version": env!("CARGO_PKG_VERSION"),
         "fogvo_haze": "fogvo-haze (workspace version above)",
@@ -504,10 +609,50 @@ fn run_dataset(root: &Path, args: &FogArgs) -> Result<()> {
         },
         "outputs": {"foggy": "<image_dir>/ID.png", "transmission": "<image_dir>_transmission/ID.png (16-bit, t*65535)", "airlight": "<image_dir>_airlight/ID.txt (r g b)"},
         "frames": jobs.len(),
-        "processed_this_run": done.load(Ordering::Relaxed),
-        "skipped_already_done": skipped,
+        "complete": false,
     });
-    atomic_write_bytes(
+    check_settings(out, &manifest, done_before(&jobs))?;
+    std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create", out.display()))?;
+    for p in remove_stale_temps_tree(out)? {
+        eprintln!("repro fog: removed {}, left by a killed run", p.display());
+    }
+    // The settings are recorded before the first output file, so an interrupted run can only be
+    // continued with the same settings.
+    write_atomic(
+        &out.join(MANIFEST_NAME),
+        serde_json::to_string_pretty(&manifest)?.as_bytes(),
+    )?;
+    for (src, dst) in &copies {
+        copy_file(src, dst)?;
+    }
+    let todo: Vec<&FrameJob> = jobs
+        .iter()
+        .filter(|j| !outputs(out, j).iter().all(|p| p.is_file()))
+        .collect();
+    let skipped = jobs.len() - todo.len();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.jobs.unwrap_or(0))
+        .build()
+        .context("cannot start worker threads")?;
+    let bar = ProgressBar::new(todo.len() as u64);
+    bar.set_style(
+        ProgressStyle::with_template("fog {bar:40} {pos}/{len} frames {per_sec} eta {eta}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let done = AtomicUsize::new(0);
+    pool.install(|| {
+        todo.par_iter().try_for_each(|job| {
+            process(root, out, job, &source, &params)?;
+            done.fetch_add(1, Ordering::Relaxed);
+            bar.inc(1);
+            Ok::<(), anyhow::Error>(())
+        })
+    })?;
+    bar.finish_and_clear();
+    manifest["complete"] = serde_json::json!(true);
+    manifest["processed_this_run"] = serde_json::json!(done.load(Ordering::Relaxed));
+    manifest["skipped_already_done"] = serde_json::json!(skipped);
+    write_atomic(
         &out.join(MANIFEST_NAME),
         serde_json::to_string_pretty(&manifest)?.as_bytes(),
     )?;
@@ -524,6 +669,7 @@ fn run_dataset(root: &Path, args: &FogArgs) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::kitti::images::save_depth_png;
     use clap::Parser;
 
     #[derive(Parser)]
@@ -684,7 +830,9 @@ mod tests {
             for e in std::fs::read_dir(&d).unwrap() {
                 let p = e.unwrap().path();
                 assert!(
-                    !p.to_string_lossy().contains(".part."),
+                    !p.to_string_lossy().contains(".part.")
+                        && crate::fsutil::temp_pid(&p.file_name().unwrap().to_string_lossy())
+                            .is_none(),
                     "left {}",
                     p.display()
                 );

@@ -9,8 +9,11 @@ mod data;
 mod device;
 mod eval;
 mod fog;
+mod fsutil;
 mod kitti;
 mod plots;
+#[cfg(test)]
+mod reliability;
 mod report;
 mod synth;
 mod train;
@@ -49,8 +52,49 @@ enum Command {
     Metrics(fogvo_metrics::cli::EvalCommand),
 }
 
-fn main() -> anyhow::Result<()> {
-    let cli = Cli::parse();
+/// Parses `args` (program name first), runs the command and returns the process exit status. An
+/// ordinary error prints its message chain (`repro: error: outer: inner`) on stderr and gives 1, with
+/// no backtrace whatever `RUST_BACKTRACE` says; a usage error prints clap's message and gives 2.
+fn run_cli<I, T>(args: I) -> i32
+where
+    I: IntoIterator<Item = T>,
+    T: Into<std::ffi::OsString> + Clone,
+{
+    run_cli_to(args, &mut std::io::stderr())
+}
+
+/// [`run_cli`] with the error messages written to `err` (the tests read them there).
+fn run_cli_to<I, T>(args: I, err: &mut dyn std::io::Write) -> i32
+where
+    I: IntoIterator<Item = T>,
+    T: Into<std::ffi::OsString> + Clone,
+{
+    let cli = match Cli::try_parse_from(args) {
+        Ok(cli) => cli,
+        Err(e) if !e.use_stderr() => {
+            // --help, --version: clap's text on stdout
+            let _ = e.print();
+            return e.exit_code();
+        }
+        Err(e) => {
+            let _ = write!(err, "{}", e.render());
+            return e.exit_code();
+        }
+    };
+    match dispatch(cli) {
+        Ok(()) => 0,
+        Err(e) => {
+            let _ = writeln!(err, "repro: error: {e:#}");
+            1
+        }
+    }
+}
+
+fn main() {
+    std::process::exit(run_cli(std::env::args_os()));
+}
+
+fn dispatch(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Info => info(),
         Command::Synth(args) => synth::run(&args),

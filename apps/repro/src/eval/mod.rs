@@ -624,10 +624,23 @@ pub fn depth_options(
     })
 }
 
+/// Refuses a depth cap that is not a finite positive number and `--every 0`, before any model is
+/// loaded or anything written.
+pub fn check_depth_args(cap: f64, every: usize) -> Result<()> {
+    if !(cap.is_finite() && cap > 0.0) {
+        bail!("--cap {cap}: the depth cap must be a finite number of metres > 0");
+    }
+    if every == 0 {
+        bail!("--every 0: must be >= 1 (1 = every frame)");
+    }
+    Ok(())
+}
+
 /// Runs `repro eval ...`.
 pub fn run(cmd: &EvalCommand) -> Result<()> {
     match cmd {
         EvalCommand::Depth(a) => {
+            check_depth_args(a.cap, a.every)?;
             let eigen_options = if a.split == eigen::SPLIT_NAME {
                 Some(eigen::EigenOptions::new(
                     a.data.as_deref(),

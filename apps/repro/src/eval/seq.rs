@@ -22,16 +22,7 @@ pub struct SequenceFiles {
     pub times: Option<PathBuf>,
 }
 
-/// Sorted files with extension `ext` in `dir`.
-pub fn list_files(dir: &Path, ext: &str) -> Result<Vec<PathBuf>> {
-    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
-        .with_context(|| format!("listing {}", dir.display()))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.is_file() && p.extension().is_some_and(|e| e.eq_ignore_ascii_case(ext)))
-        .collect();
-    v.sort();
-    Ok(v)
-}
+pub use crate::fsutil::list_files;
 
 impl SequenceFiles {
     /// Opens `root/sequences/<name>/<camera>` (and its poses, times, depth).
@@ -96,13 +87,7 @@ pub fn save_rgb(path: &Path, t: &Tensor) -> Result<()> {
     save_png(path, &image::DynamicImage::ImageRgb8(img))
 }
 
-/// Saves a PNG under a temporary name and renames it.
+/// Saves a PNG under a temporary name and renames it ([`crate::fsutil::write_png`]).
 pub fn save_png(path: &Path, img: &image::DynamicImage) -> Result<()> {
-    if let Some(d) = path.parent() {
-        std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
-    }
-    let tmp = crate::train::rundir::tmp_path(path);
-    img.save_with_format(&tmp, image::ImageFormat::Png)
-        .with_context(|| format!("writing {}", tmp.display()))?;
-    crate::train::rundir::commit_tmp(path)
+    crate::fsutil::write_png(path, img)
 }

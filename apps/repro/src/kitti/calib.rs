@@ -117,7 +117,14 @@ pub struct OdometryCalib {
 impl OdometryCalib {
     /// Reads `calib.txt`; at least one `P` line is required.
     pub fn read(path: &Path) -> Result<Self> {
-        let kv = KeyValues::read(path)?;
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("{}: cannot read", path.display()))?;
+        Self::parse(path, &text)
+    }
+
+    /// Parses the text of a `calib.txt` (`path` names it in errors).
+    pub fn parse(path: &Path, text: &str) -> Result<Self> {
+        let kv = KeyValues::parse(path, text)?;
         let mut p = [None, None, None, None];
         for (i, slot) in p.iter_mut().enumerate() {
             let key = format!("P{i}");

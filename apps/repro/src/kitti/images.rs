@@ -2,7 +2,7 @@
 //! three channels), PNG writing, and KITTI 16-bit depth PNGs (value / 256 = metres, 0 = none).
 //! Every write goes to a temporary name in the same folder and is renamed into place.
 
-use super::atomic_write;
+use crate::fsutil::{png_bytes, write_atomic};
 use anyhow::{Context, Result, bail};
 use fogvo_haze::{PlanarRgb, Plane};
 use image::{DynamicImage, ImageBuffer, Luma, Rgb};
@@ -35,15 +35,9 @@ pub fn load_rgb(path: &Path) -> Result<PlanarRgb> {
     out.with_context(|| format!("{}: bad image", path.display()))
 }
 
-fn encode_png(path: &Path, img: DynamicImage) -> Result<()> {
-    atomic_write(path, |tmp| {
-        img.save_with_format(tmp, image::ImageFormat::Png)
-            .with_context(|| format!("{}: cannot encode PNG", path.display()))
-    })
-}
-
-/// Writes an RGB image as an 8-bit colour PNG (or, with `gray`, an 8-bit luma PNG).
-pub fn save_rgb_png(path: &Path, img: &PlanarRgb, gray: bool) -> Result<()> {
+/// An RGB image as the bytes of an 8-bit colour PNG (or, with `gray`, an 8-bit luma PNG); `path`
+/// names the file in errors.
+pub fn rgb_png_bytes(path: &Path, img: &PlanarRgb, gray: bool) -> Result<Vec<u8>> {
     let (w, h) = (img.width() as u32, img.height() as u32);
     let dynimg = if gray {
         let buf: ImageBuffer<Luma<u8>, Vec<u8>> = ImageBuffer::from_raw(w, h, img.to_gray_u8())
@@ -55,11 +49,21 @@ pub fn save_rgb_png(path: &Path, img: &PlanarRgb, gray: bool) -> Result<()> {
                 .with_context(|| format!("{}: buffer size", path.display()))?;
         DynamicImage::ImageRgb8(buf)
     };
-    encode_png(path, dynimg)
+    png_bytes(&dynimg, path)
+}
+
+/// Writes an RGB image as an 8-bit colour PNG (or, with `gray`, an 8-bit luma PNG), atomically.
+pub fn save_rgb_png(path: &Path, img: &PlanarRgb, gray: bool) -> Result<()> {
+    write_atomic(path, &rgb_png_bytes(path, img, gray)?)
 }
 
 /// Writes a `[0, 1]` plane (a transmission map) as a 16-bit PNG, value = round(t * 65535).
 pub fn save_unit_png16(path: &Path, plane: &Plane) -> Result<()> {
+    write_atomic(path, &unit_png16_bytes(path, plane)?)
+}
+
+/// The bytes of [`save_unit_png16`]'s PNG.
+pub fn unit_png16_bytes(path: &Path, plane: &Plane) -> Result<Vec<u8>> {
     let data: Vec<u16> = plane
         .data()
         .iter()
@@ -68,12 +72,17 @@ pub fn save_unit_png16(path: &Path, plane: &Plane) -> Result<()> {
     let buf: ImageBuffer<Luma<u16>, Vec<u16>> =
         ImageBuffer::from_raw(plane.width() as u32, plane.height() as u32, data)
             .with_context(|| format!("{}: buffer size", path.display()))?;
-    encode_png(path, DynamicImage::ImageLuma16(buf))
+    png_bytes(&DynamicImage::ImageLuma16(buf), path)
 }
 
 /// Writes a depth map (metres; <= 0 or non-finite = no value) as a KITTI 16-bit depth PNG:
 /// stored value `round(d * 256)`, clamped to 65535 (255.99 m), 0 = no value.
 pub fn save_depth_png(path: &Path, depth: &Plane) -> Result<()> {
+    write_atomic(path, &depth_png_bytes(path, depth)?)
+}
+
+/// The bytes of [`save_depth_png`]'s PNG.
+pub fn depth_png_bytes(path: &Path, depth: &Plane) -> Result<Vec<u8>> {
     let data: Vec<u16> = depth
         .data()
         .iter()
@@ -88,7 +97,7 @@ pub fn save_depth_png(path: &Path, depth: &Plane) -> Result<()> {
     let buf: ImageBuffer<Luma<u16>, Vec<u16>> =
         ImageBuffer::from_raw(depth.width() as u32, depth.height() as u32, data)
             .with_context(|| format!("{}: buffer size", path.display()))?;
-    encode_png(path, DynamicImage::ImageLuma16(buf))
+    png_bytes(&DynamicImage::ImageLuma16(buf), path)
 }
 
 /// Reads a KITTI 16-bit depth PNG to metres (0 = no value).

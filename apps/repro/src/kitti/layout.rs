@@ -9,7 +9,8 @@ use anyhow::{Context, Result, bail};
 use nalgebra::{Matrix3x4, Matrix4};
 use std::path::{Path, PathBuf};
 
-/// Frame files (`*.png`) of a folder, sorted by name; stems are the frame ids.
+/// Frame files (`*.png`) of a folder, sorted by name; stems are the frame ids. Hidden names (the
+/// temporaries of a killed writer) are skipped.
 pub fn list_frames(dir: &Path) -> Result<Vec<String>> {
     let mut out = Vec::new();
     for e in
@@ -18,7 +19,10 @@ pub fn list_frames(dir: &Path) -> Result<Vec<String>> {
         let p = e
             .with_context(|| format!("{}: cannot list frames", dir.display()))?
             .path();
-        if p.extension().is_some_and(|x| x == "png") {
+        let hidden = p
+            .file_name()
+            .is_some_and(|n| crate::fsutil::is_hidden(&n.to_string_lossy()));
+        if !hidden && p.extension().is_some_and(|x| x == "png") {
             if let Some(stem) = p.file_stem().and_then(|s| s.to_str()) {
                 out.push(stem.to_string());
             }

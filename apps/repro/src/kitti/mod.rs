@@ -15,26 +15,26 @@ pub mod velodyne;
 #[cfg(test)]
 pub(crate) mod tests;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use std::path::Path;
 
 /// Writes `path` through `write(tmp)` on a temporary name in the same folder, then renames it into
-/// place, so an interrupted run never leaves a half-written file under the final name.
+/// place, so an interrupted run never leaves a half-written file under the final name. The temporary
+/// is [`crate::fsutil::tmp_file_for`]'s (hidden, not ending in the real extension): `write` must not
+/// pick a format from the name.
 pub fn atomic_write(path: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
     let dir = path
         .parent()
         .filter(|p| !p.as_os_str().is_empty())
         .unwrap_or(Path::new("."));
-    std::fs::create_dir_all(dir)
-        .with_context(|| format!("{}: cannot create folder", dir.display()))?;
-    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("out");
-    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("tmp");
-    // keep the extension last so that encoders choosing a format by name still work
-    let tmp = dir.join(format!(".{name}.{}.part.{ext}", std::process::id()));
+    std::fs::create_dir_all(dir).map_err(|e| {
+        anyhow::anyhow!("{}: cannot create folder: {e}", dir.display())
+    })?;
+    let tmp = crate::fsutil::tmp_file_for(path);
     let res = write(&tmp).and_then(|()| {
-        std::fs::rename(&tmp, path).with_context(|| {
-            format!(
-                "{}: cannot rename {} into place",
+        std::fs::rename(&tmp, path).map_err(|e| {
+            anyhow::anyhow!(
+                "{}: cannot rename {} into place: {e}",
                 path.display(),
                 tmp.display()
             )
@@ -46,9 +46,7 @@ pub fn atomic_write(path: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Res
     res
 }
 
-/// Writes bytes atomically (see [`atomic_write`]).
+/// Writes bytes atomically ([`crate::fsutil::write_atomic`]).
 pub fn atomic_write_bytes(path: &Path, bytes: &[u8]) -> Result<()> {
-    atomic_write(path, |tmp| {
-        std::fs::write(tmp, bytes).with_context(|| format!("{}: cannot write", tmp.display()))
-    })
+    crate::fsutil::write_atomic(path, bytes)
 }

@@ -11,7 +11,11 @@ fn read_text(path: &Path) -> Result<String> {
 
 /// Reads `times.txt`: one finite number (seconds) per non-empty line.
 pub fn read_times(path: &Path) -> Result<Vec<f64>> {
-    let text = read_text(path)?;
+    parse_times(&read_text(path)?, path)
+}
+
+/// Parses the text of a `times.txt` (`path` names it in errors).
+pub fn parse_times(text: &str, path: &Path) -> Result<Vec<f64>> {
     let mut out = Vec::new();
     for (i, line) in text.lines().enumerate() {
         let line = line.trim();
@@ -32,7 +36,11 @@ pub fn read_times(path: &Path) -> Result<Vec<f64>> {
 /// Reads a KITTI pose file: 12 numbers per line (a row-major 3x4 `[R | t]`, camera 0 to world),
 /// returned as 4x4 matrices.
 pub fn read_poses(path: &Path) -> Result<Vec<Matrix4<f64>>> {
-    let text = read_text(path)?;
+    parse_poses(&read_text(path)?, path)
+}
+
+/// Parses the text of a KITTI pose file (`path` names it in errors).
+pub fn parse_poses(text: &str, path: &Path) -> Result<Vec<Matrix4<f64>>> {
     let mut out = Vec::new();
     for (i, line) in text.lines().enumerate() {
         if line.trim().is_empty() {
@@ -74,7 +82,11 @@ pub fn read_poses(path: &Path) -> Result<Vec<Matrix4<f64>>> {
 /// Reads a raw-layout `timestamps.txt` (`YYYY-MM-DD HH:MM:SS.fffffffff` per line) as seconds
 /// relative to the first line.
 pub fn read_raw_timestamps(path: &Path) -> Result<Vec<f64>> {
-    let text = read_text(path)?;
+    parse_raw_timestamps(&read_text(path)?, path)
+}
+
+/// Parses the text of a raw-layout `timestamps.txt` (`path` names it in errors).
+pub fn parse_raw_timestamps(text: &str, path: &Path) -> Result<Vec<f64>> {
     let mut abs = Vec::new();
     for (i, line) in text.lines().enumerate() {
         let line = line.trim();

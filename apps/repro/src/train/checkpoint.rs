@@ -80,8 +80,9 @@ pub fn save(
     adam_d: Option<&Adam>,
 ) -> Result<PathBuf> {
     fs::create_dir_all(ckpt_root).with_context(|| format!("creating {}", ckpt_root.display()))?;
+    crate::fsutil::remove_stale_temps(ckpt_root)?;
     let name = step_dir_name(state.step);
-    let tmp = ckpt_root.join(format!(".{name}.tmp-{}", std::process::id()));
+    let tmp = crate::fsutil::tmp_dir_for(&ckpt_root.join(&name));
     if tmp.exists() {
         fs::remove_dir_all(&tmp).ok();
     }
@@ -91,6 +92,7 @@ pub fn save(
         vs.save(&path)
             .with_context(|| format!("saving {}", path.display()))?;
     }
+    crate::fsutil::fault_point("ckpt.nets");
     let mut state = state.clone();
     state.adam_g = adam_g.save(&tmp.join("adam_g.safetensors"))?;
     state.adam_d = match adam_d {
@@ -101,6 +103,7 @@ pub fn save(
     let json = serde_json::to_vec_pretty(&state)?;
     fs::write(tmp.join("state.json"), json)
         .with_context(|| format!("writing {}/state.json", tmp.display()))?;
+    crate::fsutil::fault_point("ckpt.state");
     let final_dir = ckpt_root.join(&name);
     if final_dir.exists() {
         fs::remove_dir_all(&final_dir)
@@ -108,6 +111,7 @@ pub fn save(
     }
     fs::rename(&tmp, &final_dir)
         .with_context(|| format!("renaming {} -> {}", tmp.display(), final_dir.display()))?;
+    crate::fsutil::fault_point("ckpt.renamed");
     let latest = Latest {
         step: state.step,
         dir: name,
@@ -135,25 +139,55 @@ fn prune(ckpt_root: &Path) -> Result<()> {
     Ok(())
 }
 
-/// The latest complete checkpoint, if any.
+/// The latest complete checkpoint, if any, after removing the temporaries of killed runs.
+///
+/// `latest.json` names it. When that folder is gone or unreadable (a run killed while it replaced a
+/// folder of the same step), the newest `step-*` folder whose `state.json` reads is used instead,
+/// with a warning; a bad `latest.json` with no readable folder at all is an error.
 pub fn latest(ckpt_root: &Path) -> Result<Option<(PathBuf, TrainState)>> {
+    crate::fsutil::remove_stale_temps(ckpt_root)?;
     let path = ckpt_root.join("latest.json");
     if !path.is_file() {
         return Ok(None);
     }
-    let latest: Latest = serde_json::from_slice(&fs::read(&path)?)
+    let named = (|| -> Result<(PathBuf, TrainState)> {
+        let latest: Latest = serde_json::from_slice(
+            &fs::read(&path).with_context(|| format!("reading {}", path.display()))?,
+        )
         .with_context(|| format!("parsing {}", path.display()))?;
-    let dir = ckpt_root.join(&latest.dir);
-    let state = read_state(&dir)?;
-    if state.step != latest.step {
-        bail!(
-            "{}: step {} does not match latest.json's {}",
-            dir.display(),
-            state.step,
-            latest.step
-        );
+        let dir = ckpt_root.join(&latest.dir);
+        let state = read_state(&dir)?;
+        if state.step != latest.step {
+            bail!(
+                "{}: step {} does not match latest.json's {}",
+                dir.display(),
+                state.step,
+                latest.step
+            );
+        }
+        Ok((dir, state))
+    })();
+    let err = match named {
+        Ok(found) => return Ok(Some(found)),
+        Err(e) => e,
+    };
+    let mut dirs: Vec<PathBuf> = fs::read_dir(ckpt_root)
+        .with_context(|| format!("listing {}", ckpt_root.display()))?
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().starts_with("step-"))
+        .map(|e| e.path())
+        .collect();
+    dirs.sort();
+    for dir in dirs.iter().rev() {
+        if let Ok(state) = read_state(dir) {
+            eprintln!(
+                "repro: {err:#}; using the newest readable checkpoint {}",
+                dir.display()
+            );
+            return Ok(Some((dir.clone(), state)));
+        }
     }
-    Ok(Some((dir, state)))
+    Err(err)
 }
 
 /// Reads `state.json` of a checkpoint folder.

@@ -397,15 +397,73 @@ impl TrainConfig {
                 m.decoder_channels.len()
             );
         }
-        let c = self.loss.normalised_mean_depth;
-        if !(c.is_finite() && c >= 0.0) {
-            bail!("loss.normalised_mean_depth must be 0 (off) or a positive number, got {c}");
-        }
-        if !(m.pose_scale.is_finite() && m.pose_scale > 0.0) {
+        if let Some(c) = m.decoder_channels.iter().find(|&&c| c < 1) {
             bail!(
-                "model.pose_scale must be a positive number, got {}",
-                m.pose_scale
+                "model.decoder_channels entries must be >= 1, got {c} in {:?}",
+                m.decoder_channels
             );
+        }
+        for (key, v) in [
+            ("model.encoder_width", m.encoder_width),
+            ("model.lstm_hidden", m.lstm_hidden),
+            ("model.lstm_layers", m.lstm_layers),
+            ("model.pose_feature", m.pose_feature),
+            ("model.disc_width", m.disc_width),
+            ("model.disc_max_width", m.disc_max_width),
+            ("model.disc_layers", m.disc_layers as i64),
+            ("model.vgg_width", m.vgg_width),
+            ("haze.dark_patch", self.haze.dark_patch as i64),
+        ] {
+            if v < 1 {
+                bail!("{key} must be >= 1, got {v}");
+            }
+        }
+        if m.disc_max_width < m.disc_width {
+            bail!(
+                "model.disc_max_width ({}) must be >= model.disc_width ({})",
+                m.disc_max_width,
+                m.disc_width
+            );
+        }
+        // Every float key: finite, and inside its range (NaN fails every comparison, so each check
+        // is written as "is inside", never as "is outside").
+        let o = &self.optim;
+        let l = &self.loss;
+        let h = &self.haze;
+        type Range = (fn(f64) -> bool, &'static str);
+        const POSITIVE: Range = (|v| v.is_finite() && v > 0.0, "a finite number > 0");
+        const NON_NEGATIVE: Range = (|v| v.is_finite() && v >= 0.0, "a finite number >= 0");
+        const UNIT_OPEN: Range = (|v| (0.0..1.0).contains(&v), "in [0, 1)");
+        const UNIT_CLOSED: Range = (|v| (0.0..=1.0).contains(&v), "in [0, 1]");
+        const UNIT_LEFT_OPEN: Range = (|v| v > 0.0 && v <= 1.0, "in (0, 1]");
+        let checks: [(&str, f64, Range); 22] = [
+            ("optim.lr", o.lr, POSITIVE),
+            ("optim.disc_lr", o.disc_lr, POSITIVE),
+            ("optim.beta1", o.beta1, UNIT_OPEN),
+            ("optim.beta2", o.beta2, UNIT_OPEN),
+            ("optim.eps", o.eps, POSITIVE),
+            ("optim.weight_decay", o.weight_decay, NON_NEGATIVE),
+            ("optim.grad_clip", o.grad_clip, NON_NEGATIVE),
+            ("loss.photometric", l.photometric, NON_NEGATIVE),
+            ("loss.ssim_alpha", l.ssim_alpha, UNIT_CLOSED),
+            ("loss.mask_reg", l.mask_reg, NON_NEGATIVE),
+            ("loss.smoothness", l.smoothness, NON_NEGATIVE),
+            ("loss.gan", l.gan, NON_NEGATIVE),
+            ("loss.cycle", l.cycle, NON_NEGATIVE),
+            ("loss.gradient", l.gradient, NON_NEGATIVE),
+            ("loss.perceptual", l.perceptual, NON_NEGATIVE),
+            ("loss.rec", l.rec, NON_NEGATIVE),
+            ("loss.aux", l.aux, NON_NEGATIVE),
+            ("loss.normalised_mean_depth", l.normalised_mean_depth, NON_NEGATIVE),
+            ("model.pose_scale", m.pose_scale, POSITIVE),
+            ("model.dropout", m.dropout, UNIT_OPEN),
+            ("haze.omega", h.omega, UNIT_LEFT_OPEN),
+            ("haze.guided_eps", h.guided_eps, POSITIVE),
+        ];
+        for (key, v, (inside, range)) in checks {
+            if !inside(v) {
+                bail!("{key} must be {range}, got {v}");
+            }
         }
         if let Some(p0) = m.initial_pose()? {
             if p0.iter().any(|v| !v.is_finite()) {
@@ -415,36 +473,14 @@ impl TrainConfig {
         if !(1..=4).contains(&m.scales) {
             bail!("model.scales must be in 1..=4, got {}", m.scales);
         }
-        if !(0.0..1.0).contains(&m.dropout) {
-            bail!("model.dropout must be in [0, 1), got {}", m.dropout);
-        }
-        if self.run.steps == 0 || self.run.checkpoint_every == 0 || self.run.log_every == 0 {
-            bail!("run.steps, run.checkpoint_every and run.log_every must be >= 1");
-        }
-        let o = &self.optim;
-        if o.lr <= 0.0
-            || o.disc_lr <= 0.0
-            || !(0.0..1.0).contains(&o.beta1)
-            || !(0.0..1.0).contains(&o.beta2)
-        {
-            bail!("optim: lr > 0 and betas in [0, 1) required");
-        }
-        if !(0.0..=1.0).contains(&self.loss.ssim_alpha) {
-            bail!("loss.ssim_alpha must be in [0, 1]");
-        }
-        let weights = [
-            self.loss.photometric,
-            self.loss.mask_reg,
-            self.loss.smoothness,
-            self.loss.gan,
-            self.loss.cycle,
-            self.loss.gradient,
-            self.loss.perceptual,
-            self.loss.rec,
-            self.loss.aux,
-        ];
-        if weights.iter().any(|w| !w.is_finite() || *w < 0.0) {
-            bail!("loss weights must be finite and >= 0");
+        for (key, v) in [
+            ("run.steps", self.run.steps),
+            ("run.checkpoint_every", self.run.checkpoint_every),
+            ("run.log_every", self.run.log_every),
+        ] {
+            if v == 0 {
+                bail!("{key} must be >= 1, got 0");
+            }
         }
         if self.method.backward_half && !self.method.forward_gan && self.loss.gan > 0.0 {
             // Allowed, but the GAN term is then only on the backward half; keep it explicit.

@@ -16,44 +16,8 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use serde_json::Value;
 
-/// Writes `bytes` to `path` through a temporary file in the same folder and a rename, so a reader
-/// never sees a half-written file.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let dir = path.parent().unwrap_or_else(|| Path::new("."));
-    fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
-    {
-        let mut f = File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
-        f.write_all(bytes)
-            .with_context(|| format!("writing {}", tmp.display()))?;
-        f.sync_all().ok();
-    }
-    fs::rename(&tmp, path)
-        .with_context(|| format!("renaming {} -> {}", tmp.display(), path.display()))?;
-    Ok(())
-}
-
-/// A temporary sibling path for a file that a library writes itself (safetensors, PNG): write there,
-/// then [`commit_tmp`]. The temporary name keeps the extension, which some writers dispatch on.
-pub fn tmp_path(path: &Path) -> PathBuf {
-    let dir = path.parent().unwrap_or_else(|| Path::new("."));
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    dir.join(format!(".tmp-{}-{name}", std::process::id()))
-}
-
-/// Renames a file written at [`tmp_path`] to its final name.
-pub fn commit_tmp(path: &Path) -> Result<()> {
-    let tmp = tmp_path(path);
-    fs::rename(&tmp, path)
-        .with_context(|| format!("renaming {} -> {}", tmp.display(), path.display()))
-}
+/// Atomic writes ([`crate::fsutil::write_atomic`]), under the name the other modules use.
+pub use crate::fsutil::write_atomic;
 
 /// Paths of one run.
 #[derive(Debug, Clone)]
@@ -62,11 +26,15 @@ pub struct RunDir {
 }
 
 impl RunDir {
-    /// Uses (and creates) `root`.
+    /// Uses (and creates) `root`, removing the temporaries a killed run left in it
+    /// ([`crate::fsutil::remove_stale_temps_tree`]: half-written checkpoints, `latest.json`, samples).
     pub fn create(root: &Path) -> Result<Self> {
         for sub in ["checkpoints", "samples", "plots"] {
             fs::create_dir_all(root.join(sub))
                 .with_context(|| format!("creating {}", root.join(sub).display()))?;
+        }
+        for p in crate::fsutil::remove_stale_temps_tree(root)? {
+            eprintln!("repro: removed {}, left by a killed run", p.display());
         }
         Ok(Self {
             root: root.to_path_buf(),
@@ -118,7 +86,7 @@ impl JsonlLog {
         if let Some(step) = keep_until
             && path.is_file()
         {
-            let kept: Vec<String> = read_jsonl(path)?
+            let kept: Vec<String> = read_jsonl_for_resume(path)?
                 .into_iter()
                 .filter(|v| {
                     v.get("step")
@@ -148,7 +116,15 @@ impl JsonlLog {
 
     /// Appends one object.
     pub fn write(&mut self, value: &Value) -> Result<()> {
-        writeln!(self.file, "{value}")
+        let line = format!("{value}\n");
+        if crate::fsutil::fault_hit("log.torn") {
+            // A crash in the middle of the line (fault-injection tests).
+            let _ = self.file.write_all(&line.as_bytes()[..line.len() / 2]);
+            let _ = self.file.flush();
+            crate::fsutil::die();
+        }
+        self.file
+            .write_all(line.as_bytes())
             .with_context(|| format!("writing {}", self.path.display()))?;
         self.file
             .flush()
@@ -158,19 +134,48 @@ impl JsonlLog {
 
 /// Reads every line of a JSONL file (errors name the line).
 pub fn read_jsonl(path: &Path) -> Result<Vec<Value>> {
-    let f = File::open(path).with_context(|| format!("opening {}", path.display()))?;
-    let mut out = Vec::new();
-    for (i, line) in BufReader::new(f).lines().enumerate() {
-        let line = line.with_context(|| format!("reading {}", path.display()))?;
-        if line.trim().is_empty() {
-            continue;
-        }
-        out.push(
-            serde_json::from_str(&line)
-                .with_context(|| format!("{}:{}: bad JSON", path.display(), i + 1))?,
+    let (values, torn) = read_jsonl_lines(path)?;
+    match torn {
+        Some((line, e)) => Err(e).with_context(|| format!("{}:{line}: bad JSON", path.display())),
+        None => Ok(values),
+    }
+}
+
+/// Reads a JSONL file that a killed run may have left with a torn last line (the crash came in the
+/// middle of writing it): that line is dropped with a warning on stderr. A bad line before the last
+/// is still an error naming it.
+pub fn read_jsonl_for_resume(path: &Path) -> Result<Vec<Value>> {
+    let (values, torn) = read_jsonl_lines(path)?;
+    if let Some((line, e)) = torn {
+        eprintln!(
+            "repro: {}:{line}: dropping the torn last line of a killed run ({e})",
+            path.display()
         );
     }
-    Ok(out)
+    Ok(values)
+}
+
+/// The parsed lines, and the number and error of a bad last line; a bad line before the last is an
+/// error.
+fn read_jsonl_lines(path: &Path) -> Result<(Vec<Value>, Option<(usize, serde_json::Error)>)> {
+    let f = File::open(path).with_context(|| format!("opening {}", path.display()))?;
+    let mut out = Vec::new();
+    let mut bad: Option<(usize, serde_json::Error)> = None;
+    for (i, line) in BufReader::new(f).split(b'\n').enumerate() {
+        let line = line.with_context(|| format!("reading {}", path.display()))?;
+        let text = String::from_utf8_lossy(&line);
+        if text.trim().is_empty() {
+            continue;
+        }
+        if let Some((n, e)) = bad.take() {
+            return Err(e).with_context(|| format!("{}:{n}: bad JSON", path.display()));
+        }
+        match serde_json::from_str(&text) {
+            Ok(v) => out.push(v),
+            Err(e) => bad = Some((i + 1, e)),
+        }
+    }
+    Ok((out, bad))
 }
 
 #[cfg(test)]
@@ -194,6 +199,31 @@ mod tests {
         assert_eq!(lines.len(), 4);
         assert_eq!(lines[3]["loss"], 30.0);
         assert_eq!(lines[0]["event"], "start");
+    }
+
+    #[test]
+    fn resume_drops_a_torn_last_line_but_not_a_torn_middle_line() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("log.jsonl");
+        fs::write(
+            &path,
+            "{\"event\":\"start\"}\n{\"step\":1,\"loss\":1.0}\n{\"step\":2,\"lo",
+        )
+        .unwrap();
+        let err = format!("{:#}", read_jsonl(&path).unwrap_err());
+        assert!(err.contains("log.jsonl:3: bad JSON"), "{err}");
+        let mut log = JsonlLog::open(&path, Some(1)).unwrap();
+        log.write(&json!({"step": 2, "loss": 2.0})).unwrap();
+        let lines = read_jsonl(&path).unwrap();
+        let steps: Vec<u64> = lines.iter().filter_map(|v| v["step"].as_u64()).collect();
+        assert_eq!(steps, vec![1, 2]);
+        // a bad line with good lines after it is damage, not a crash: still an error naming it
+        fs::write(&path, "{\"step\":1}\n{\"st\n{\"step\":2}\n").unwrap();
+        let err = format!("{:#}", JsonlLog::open(&path, Some(1)).err().unwrap());
+        assert!(err.contains("log.jsonl:2: bad JSON"), "{err}");
+        // invalid UTF-8 in the torn tail is dropped the same way
+        fs::write(&path, b"{\"step\":1}\n{\"step\":2,\"x\":\"\xe2\x82").unwrap();
+        assert_eq!(read_jsonl_for_resume(&path).unwrap().len(), 1);
     }
 
     #[test]
