@@ -14,9 +14,11 @@
 //! `--velodyne SCAN.bin --calib-json CALIB.json` (the object-benchmark fixture), intrinsics from
 //! `--intrinsics fx,fy,cx,cy` or the JSON's P2.
 
-use crate::kitti::calib::intrinsics_from_projection;
 use crate::fsutil::{remove_stale_temps_tree, write_all_atomic, write_atomic};
-use crate::kitti::images::{depth_png_bytes, load_depth_png, load_rgb, rgb_png_bytes, unit_png16_bytes};
+use crate::kitti::calib::intrinsics_from_projection;
+use crate::kitti::images::{
+    depth_png_bytes, load_depth_png, load_rgb, rgb_png_bytes, unit_png16_bytes,
+};
 use crate::kitti::layout::{OdometrySequence, RawDrive};
 use crate::kitti::object::ObjectCalib;
 use crate::kitti::velodyne::{read_velodyne, sparse_depth};
@@ -483,11 +485,9 @@ fn f32_numbers(v: &serde_json::Value) -> serde_json::Value {
             .and_then(serde_json::Number::from_f64)
             .map_or_else(|| v.clone(), Value::Number),
         Value::Array(a) => Value::Array(a.iter().map(f32_numbers).collect()),
-        Value::Object(o) => Value::Object(
-            o.iter()
-                .map(|(k, x)| (k.clone(), f32_numbers(x)))
-                .collect(),
-        ),
+        Value::Object(o) => {
+            Value::Object(o.iter().map(|(k, x)| (k.clone(), f32_numbers(x))).collect())
+        }
         _ => v.clone(),
     }
 }
@@ -508,8 +508,8 @@ fn check_settings(out: &Path, manifest: &serde_json::Value, done_frames: usize) 
     }
     let text = std::fs::read_to_string(&path)
         .with_context(|| format!("{}: cannot read", path.display()))?;
-    let old: serde_json::Value = serde_json::from_str(&text)
-        .with_context(|| format!("{}: not JSON", path.display()))?;
+    let old: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("{}: not JSON", path.display()))?;
     let old = f32_numbers(&old);
     // the new settings go through the same text round trip as the recorded ones
     let new = f32_numbers(&serde_json::from_str(&serde_json::to_string(manifest)?)?);

@@ -44,7 +44,11 @@ pub fn tmp_file_for(path: &Path) -> PathBuf {
 
 /// The temporary sibling of a folder written as a whole: `DIR/.NAME.tmp-PID`.
 pub fn tmp_dir_for(path: &Path) -> PathBuf {
-    parent(path).join(format!(".{}{TMP_TAG}{}", file_name(path), std::process::id()))
+    parent(path).join(format!(
+        ".{}{TMP_TAG}{}",
+        file_name(path),
+        std::process::id()
+    ))
 }
 
 /// Writes `bytes` to `path` through a temporary sibling ([`tmp_file_for`]) and a rename, creating
@@ -88,7 +92,11 @@ pub fn write_all_atomic(files: &[(PathBuf, Vec<u8>)]) -> Result<()> {
                 let _ = fs::remove_file(t);
             }
             return Err(e).with_context(|| {
-                format!("{}: cannot rename {} into place", path.display(), tmp.display())
+                format!(
+                    "{}: cannot rename {} into place",
+                    path.display(),
+                    tmp.display()
+                )
             });
         }
     }
@@ -311,7 +319,11 @@ mod tests {
             fs::write(d.join(&name), b"x").unwrap();
         }
         fs::create_dir_all(d.join(format!(".step-00000002.tmp-{dead}/sub"))).unwrap();
-        fs::write(d.join(format!(".step-00000002.tmp-{dead}/sub/w.safetensors")), b"x").unwrap();
+        fs::write(
+            d.join(format!(".step-00000002.tmp-{dead}/sub/w.safetensors")),
+            b"x",
+        )
+        .unwrap();
         fs::create_dir_all(d.join("seq")).unwrap();
         fs::write(d.join(format!("seq/.f.png.tmp-{dead}-3")), b"x").unwrap();
         let removed = remove_stale_temps_tree(d).unwrap();
@@ -343,8 +355,8 @@ mod tests {
         // a folder cannot be created below a regular file
         fs::write(dir.path().join("file"), b"x").unwrap();
         let bad = dir.path().join("file/sub/two.png");
-        let err = write_all_atomic(&[(ok.clone(), b"1".to_vec()), (bad, b"2".to_vec())])
-            .unwrap_err();
+        let err =
+            write_all_atomic(&[(ok.clone(), b"1".to_vec()), (bad, b"2".to_vec())]).unwrap_err();
         assert!(format!("{err:#}").contains("file/sub"), "{err:#}");
         assert!(!ok.exists());
         assert_eq!(fs::read_dir(dir.path().join("a")).unwrap().count(), 0);

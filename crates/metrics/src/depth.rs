@@ -15,8 +15,8 @@ use image::{ImageBuffer, Luma};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::snippets::list_files;
 use crate::fsutil::write_atomic;
+use crate::snippets::list_files;
 use crate::{MetricsError, Result};
 
 /// Lower bound of valid depth, and the lower clamp of predictions (m).

@@ -26,8 +26,8 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::align::least_squares_scale;
-use crate::poses::{Trajectory, TumPose, read_tum};
 use crate::fsutil::write_atomic;
+use crate::poses::{Trajectory, TumPose, read_tum};
 use crate::{MetricsError, Result};
 
 /// Maximum timestamp difference for two snippet lines to match (s), as SfMLearner's `associate`.
@@ -449,13 +449,8 @@ pub fn evaluate_snippet_dirs_with_coverage(
             let ta: Vec<f64> = gt.iter().map(|p| p.time).collect();
             let tb: Vec<f64> = pred.iter().map(|p| p.time).collect();
             let matched = associate(&ta, &tb, SNIPPET_MATCH_MAX_DT_S).len();
-            let short = (matched < gt.len()).then(|| {
-                (
-                    name.to_string_lossy().into_owned(),
-                    matched,
-                    gt.len(),
-                )
-            });
+            let short = (matched < gt.len())
+                .then(|| (name.to_string_lossy().into_owned(), matched, gt.len()));
             Ok((snippet_ate(&gt, &pred, pred_path)?, short))
         })
         .collect::<Result<Vec<(f64, Option<(String, usize, usize)>)>>>()?;

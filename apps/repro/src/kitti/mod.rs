@@ -27,9 +27,8 @@ pub fn atomic_write(path: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Res
         .parent()
         .filter(|p| !p.as_os_str().is_empty())
         .unwrap_or(Path::new("."));
-    std::fs::create_dir_all(dir).map_err(|e| {
-        anyhow::anyhow!("{}: cannot create folder: {e}", dir.display())
-    })?;
+    std::fs::create_dir_all(dir)
+        .map_err(|e| anyhow::anyhow!("{}: cannot create folder: {e}", dir.display()))?;
     let tmp = crate::fsutil::tmp_file_for(path);
     let res = write(&tmp).and_then(|()| {
         std::fs::rename(&tmp, path).map_err(|e| {

@@ -59,7 +59,10 @@ fn check(c: &Case) {
     );
     assert_eq!(r.code, Some(c.code), "{ctx}");
     for want in &c.stderr {
-        assert!(r.stderr.contains(want.as_str()), "{ctx}\nstderr lacks {want:?}");
+        assert!(
+            r.stderr.contains(want.as_str()),
+            "{ctx}\nstderr lacks {want:?}"
+        );
     }
     for bad in &c.not_stderr {
         assert!(!r.stderr.contains(bad), "{ctx}\nstderr holds {bad:?}");
@@ -71,7 +74,12 @@ fn check(c: &Case) {
         assert!(r.stderr.contains("repro: error: "), "{ctx}");
     }
     for p in &c.absent {
-        assert!(!p.exists(), "{ctx}\n{} was written: {:?}", p.display(), tree(p));
+        assert!(
+            !p.exists(),
+            "{ctx}\n{} was written: {:?}",
+            p.display(),
+            tree(p)
+        );
     }
 }
 
@@ -83,9 +91,21 @@ fn bad_input_table() {
     // --- train: every config error fails in validation, before OUT is created
     let mut cases = Vec::new();
     let train_cases: [(&'static str, &str, &str, &str, &[&'static str]); 9] = [
-        ("optim.lr = nan", "lr", "nan", "optim.lr must be a finite number > 0, got NaN", &[]),
+        (
+            "optim.lr = nan",
+            "lr",
+            "nan",
+            "optim.lr must be a finite number > 0, got NaN",
+            &[],
+        ),
         ("optim.lr = -inf", "lr", "-inf", "optim.lr must be", &[]),
-        ("optim.beta2 = 1", "beta2", "1.0", "optim.beta2 must be in [0, 1)", &[]),
+        (
+            "optim.beta2 = 1",
+            "beta2",
+            "1.0",
+            "optim.beta2 must be in [0, 1)",
+            &[],
+        ),
         (
             "model.lstm_hidden = 0",
             "lstm_hidden",
@@ -100,10 +120,34 @@ fn bad_input_table() {
             "model.encoder_width must be >= 1, got 0",
             &["base_width"],
         ),
-        ("haze.omega = inf", "omega", "inf", "haze.omega must be in (0, 1]", &[]),
-        ("loss.cycle = -1", "cycle", "-1.0", "loss.cycle must be a finite number >= 0", &[]),
-        ("model.dropout = nan", "dropout", "nan", "model.dropout must be in [0, 1)", &[]),
-        ("unknown key (good before)", "photometric", "1.0\nphotometrik = 1.0", "photometrik", &[]),
+        (
+            "haze.omega = inf",
+            "omega",
+            "inf",
+            "haze.omega must be in (0, 1]",
+            &[],
+        ),
+        (
+            "loss.cycle = -1",
+            "cycle",
+            "-1.0",
+            "loss.cycle must be a finite number >= 0",
+            &[],
+        ),
+        (
+            "model.dropout = nan",
+            "dropout",
+            "nan",
+            "model.dropout must be in [0, 1)",
+            &[],
+        ),
+        (
+            "unknown key (good before)",
+            "photometric",
+            "1.0\nphotometrik = 1.0",
+            "photometrik",
+            &[],
+        ),
     ];
     for (i, (name, key, value, msg, not)) in train_cases.into_iter().enumerate() {
         let cfg = d.join(format!("bad{i}.toml"));
@@ -133,49 +177,111 @@ fn bad_input_table() {
     std::fs::write(&good_cfg, demo_with("steps", "2")).unwrap();
     cases.push(Case {
         name: "train --steps 0",
-        args: strs(&["train", "--config", &ds(&good_cfg), "--steps", "0", "--out", &ds(&d.join("run_s0"))]),
+        args: strs(&[
+            "train",
+            "--config",
+            &ds(&good_cfg),
+            "--steps",
+            "0",
+            "--out",
+            &ds(&d.join("run_s0")),
+        ]),
         code: 1,
         stderr: strs(&["run.steps must be >= 1"]),
         not_stderr: vec![],
-        absent: vec![d.join("run_s0")], child: false, });
+        absent: vec![d.join("run_s0")],
+        child: false,
+    });
     cases.push(Case {
         name: "train missing data (good before)",
-        args: strs(&["train", "--config", &ds(&good_cfg), "--data", &ds(&d.join("no-data")), "--out", &ds(&d.join("run_nd")), "--device", "cpu"]),
+        args: strs(&[
+            "train",
+            "--config",
+            &ds(&good_cfg),
+            "--data",
+            &ds(&d.join("no-data")),
+            "--out",
+            &ds(&d.join("run_nd")),
+            "--device",
+            "cpu",
+        ]),
         code: 1,
         stderr: vec![ds(&d.join("no-data"))],
         not_stderr: vec![],
-        absent: vec![d.join("run_nd/config.toml")], child: false, });
+        absent: vec![d.join("run_nd/config.toml")],
+        child: false,
+    });
     cases.push(Case {
         name: "train missing config (good before)",
         args: strs(&["train", "--config", &ds(&d.join("none.toml"))]),
         code: 1,
         stderr: vec![ds(&d.join("none.toml"))],
         not_stderr: vec![],
-        absent: vec![], child: false, });
+        absent: vec![],
+        child: false,
+    });
     // --- eval depth: the cap and --every are refused before the run is even opened
     let eval_out = d.join("eval_out");
     for (name, extra, msg) in [
         ("eval depth --cap 0", ["--cap", "0"], "--cap 0"),
         ("eval depth --cap nan", ["--cap", "NaN"], "--cap NaN"),
-        ("eval depth --every 0", ["--every", "0"], "--every 0: must be >= 1"),
+        (
+            "eval depth --every 0",
+            ["--every", "0"],
+            "--every 0: must be >= 1",
+        ),
     ] {
-        let mut args = strs(&["eval", "depth", "--run", &ds(&d.join("no-run")), "--out", &ds(&eval_out)]);
+        let mut args = strs(&[
+            "eval",
+            "depth",
+            "--run",
+            &ds(&d.join("no-run")),
+            "--out",
+            &ds(&eval_out),
+        ]);
         args.extend(strs(&extra));
-        cases.push(Case { name, args, code: 1, stderr: vec![msg.into()], not_stderr: vec![], absent: vec![eval_out.clone()], child: name.ends_with("--cap 0") });
+        cases.push(Case {
+            name,
+            args,
+            code: 1,
+            stderr: vec![msg.into()],
+            not_stderr: vec![],
+            absent: vec![eval_out.clone()],
+            child: name.ends_with("--cap 0"),
+        });
     }
     cases.push(Case {
         name: "eval depth: not a run (good before)",
-        args: strs(&["eval", "depth", "--run", &ds(&d.join("no-run")), "--out", &ds(&eval_out), "--device", "cpu"]),
+        args: strs(&[
+            "eval",
+            "depth",
+            "--run",
+            &ds(&d.join("no-run")),
+            "--out",
+            &ds(&eval_out),
+            "--device",
+            "cpu",
+        ]),
         code: 1,
         stderr: vec![ds(&d.join("no-run"))],
         not_stderr: vec![],
-        absent: vec![eval_out.clone()], child: false, });
+        absent: vec![eval_out.clone()],
+        child: false,
+    });
     // --- fog, dataset mode: everything is checked before the first output file
     let kitti = d.join("kitti");
     let depth = d.join("depth");
     tiny_odometry(&kitti, &depth, 3);
     let fog = |out: &Path, extra: &[&str]| {
-        let mut v = strs(&["fog", "--kitti", &ds(&kitti), "--out", &ds(out), "--jobs", "1"]);
+        let mut v = strs(&[
+            "fog",
+            "--kitti",
+            &ds(&kitti),
+            "--out",
+            &ds(out),
+            "--jobs",
+            "1",
+        ]);
         v.extend(strs(extra));
         v
     };
@@ -184,50 +290,87 @@ fn bad_input_table() {
         name: "fog --depth not a folder",
         args: fog(&fog_out, &["--depth", &ds(&d.join("no-depth"))]),
         code: 1,
-        stderr: vec![format!("--depth {}: not a folder", d.join("no-depth").display())],
+        stderr: vec![format!(
+            "--depth {}: not a folder",
+            d.join("no-depth").display()
+        )],
         not_stderr: vec![],
-        absent: vec![fog_out.clone()], child: false, });
+        absent: vec![fog_out.clone()],
+        child: false,
+    });
     let holey = d.join("holey_depth");
     std::fs::create_dir_all(holey.join("sequences/00/image_2")).unwrap();
-    std::fs::copy(depth.join("sequences/00/image_2/000000.png"), holey.join("sequences/00/image_2/000000.png")).unwrap();
+    std::fs::copy(
+        depth.join("sequences/00/image_2/000000.png"),
+        holey.join("sequences/00/image_2/000000.png"),
+    )
+    .unwrap();
     cases.push(Case {
         name: "fog: one frame without depth",
         args: fog(&fog_out, &["--depth", &ds(&holey)]),
         code: 1,
-        stderr: vec![format!("{}: no depth input", holey.join("sequences/00/image_2/000001.png").display())],
+        stderr: vec![format!(
+            "{}: no depth input",
+            holey.join("sequences/00/image_2/000001.png").display()
+        )],
         not_stderr: vec![],
-        absent: vec![fog_out.clone()], child: true, });
+        absent: vec![fog_out.clone()],
+        child: true,
+    });
     cases.push(Case {
         name: "fog: velodyne without scans",
         args: fog(&fog_out, &["--depth", "velodyne"]),
         code: 1,
         stderr: strs(&["calib.txt"]),
         not_stderr: vec![],
-        absent: vec![fog_out.clone()], child: false, });
+        absent: vec![fog_out.clone()],
+        child: false,
+    });
     let bad_calib = d.join("kitti_bad_calib");
     tiny_odometry(&bad_calib, &d.join("depth_bc"), 2);
-    std::fs::write(bad_calib.join("sequences/00/calib.txt"), "P0: 1 2 3\nP2: 40 0 24 0 0 40 16 0 0 0 1\n").unwrap();
+    std::fs::write(
+        bad_calib.join("sequences/00/calib.txt"),
+        "P0: 1 2 3\nP2: 40 0 24 0 0 40 16 0 0 0 1\n",
+    )
+    .unwrap();
     cases.push(Case {
         name: "fog: bad calib",
-        args: strs(&["fog", "--kitti", &ds(&bad_calib), "--out", &ds(&fog_out), "--depth", &ds(&d.join("depth_bc"))]),
+        args: strs(&[
+            "fog",
+            "--kitti",
+            &ds(&bad_calib),
+            "--out",
+            &ds(&fog_out),
+            "--depth",
+            &ds(&d.join("depth_bc")),
+        ]),
         code: 1,
-        stderr: vec![format!("{}", bad_calib.join("sequences/00/calib.txt").display()), "line 1".into()],
+        stderr: vec![
+            format!("{}", bad_calib.join("sequences/00/calib.txt").display()),
+            "line 1".into(),
+        ],
         not_stderr: vec![],
-        absent: vec![fog_out.clone()], child: false, });
+        absent: vec![fog_out.clone()],
+        child: false,
+    });
     cases.push(Case {
         name: "fog --beta -1 (good before)",
         args: fog(&fog_out, &["--depth", &ds(&depth), "--beta=-1"]),
         code: 1,
         stderr: strs(&["--beta -1"]),
         not_stderr: vec![],
-        absent: vec![fog_out.clone()], child: false, });
+        absent: vec![fog_out.clone()],
+        child: false,
+    });
     cases.push(Case {
         name: "fog --airlight with 2 numbers (good before)",
         args: fog(&fog_out, &["--depth", &ds(&depth), "--airlight", "0.5,0.5"]),
         code: 1,
         stderr: strs(&["--airlight: expected r,g,b"]),
         not_stderr: vec![],
-        absent: vec![fog_out.clone()], child: false, });
+        absent: vec![fog_out.clone()],
+        child: false,
+    });
     // --- fog, single-image mode: an output that cannot be written leaves none of the others
     let single = d.join("single/foggy.png");
     std::fs::write(d.join("a-file"), b"x").unwrap();
@@ -236,40 +379,74 @@ fn bad_input_table() {
     cases.push(Case {
         name: "fog single --save-depth unwritable",
         args: strs(&[
-            "fog", "--image", &ds(&img), "--depth", &ds(&dep), "--intrinsics", "40,40,24,16",
-            "--out", &ds(&single), "--save-depth", &ds(&d.join("a-file/depth.png")),
+            "fog",
+            "--image",
+            &ds(&img),
+            "--depth",
+            &ds(&dep),
+            "--intrinsics",
+            "40,40,24,16",
+            "--out",
+            &ds(&single),
+            "--save-depth",
+            &ds(&d.join("a-file/depth.png")),
         ]),
         code: 1,
         stderr: vec![ds(&d.join("a-file"))],
         not_stderr: vec![],
-        absent: vec![single.clone()], child: true, });
+        absent: vec![single.clone()],
+        child: true,
+    });
     cases.push(Case {
         name: "fog single: no intrinsics (good before)",
-        args: strs(&["fog", "--image", &ds(&img), "--depth", &ds(&dep), "--out", &ds(&single)]),
+        args: strs(&[
+            "fog",
+            "--image",
+            &ds(&img),
+            "--depth",
+            &ds(&dep),
+            "--out",
+            &ds(&single),
+        ]),
         code: 1,
         stderr: strs(&["--intrinsics"]),
         not_stderr: vec![],
-        absent: vec![single.clone()], child: false, });
+        absent: vec![single.clone()],
+        child: false,
+    });
     cases.push(Case {
         name: "fog: neither mode (good before)",
         args: strs(&["fog", "--out", &ds(&single)]),
         code: 1,
         stderr: strs(&["give either --kitti"]),
         not_stderr: vec![],
-        absent: vec![single.clone()], child: false, });
+        absent: vec![single.clone()],
+        child: false,
+    });
     // --- the metrics subcommands through repro
     let gt = d.join("gt.txt");
-    let rows: String = (0..6).map(|i| format!("1 0 0 {} 0 1 0 0 0 0 1 {i}\n", (i * i) as f64 * 0.1)).collect();
+    let rows: String = (0..6)
+        .map(|i| format!("1 0 0 {} 0 1 0 0 0 0 1 {i}\n", (i * i) as f64 * 0.1))
+        .collect();
     std::fs::write(&gt, &rows).unwrap();
     let doubled = d.join("doubled.txt");
-    std::fs::write(&doubled, rows.replacen("1 0 0 0.4 0 1 0 0 0 0 1 2", "2 0 0 0.4 0 2 0 0 0 0 2 2", 1)).unwrap();
+    std::fs::write(
+        &doubled,
+        rows.replacen("1 0 0 0.4 0 1 0 0 0 0 1 2", "2 0 0 0.4 0 2 0 0 0 0 2 2", 1),
+    )
+    .unwrap();
     cases.push(Case {
         name: "repro eval-traj doubled rotation",
         args: strs(&["eval-traj", "--gt", &ds(&gt), "--pred", &ds(&doubled)]),
         code: 1,
-        stderr: vec![format!("{}:3: the rotation is not a rotation matrix", doubled.display())],
+        stderr: vec![format!(
+            "{}:3: the rotation is not a rotation matrix",
+            doubled.display()
+        )],
         not_stderr: vec![],
-        absent: vec![], child: true, });
+        absent: vec![],
+        child: true,
+    });
     cases.push(Case {
         name: "usage error: --beta without a value (good before)",
         args: strs(&["fog", "--out", &ds(&fog_out), "--beta"]),
@@ -291,42 +468,98 @@ fn bad_input_table() {
     assert_eq!(n, 27, "rows of the table (docs/RELIABILITY.md counts them)");
 
     // --- the good paths these refusals must not break, and the repeated-run refusals
-    let ok = run(&fog(&fog_out, &["--depth", &ds(&depth), "--beta", "0.02"]), false);
+    let ok = run(
+        &fog(&fog_out, &["--depth", &ds(&depth), "--beta", "0.02"]),
+        false,
+    );
     assert_eq!(ok.code, Some(0), "{}", ok.stderr);
     let manifest = std::fs::read(fog_out.join(crate::fog::MANIFEST_NAME)).unwrap();
     let files = tree(&fog_out);
     assert_eq!(files.len(), 3 * 3 + 3 + 1, "{files:?}");
     // another beta over a finished tree: refused naming both values; nothing changes
-    let r = run(&fog(&fog_out, &["--depth", &ds(&depth), "--beta", "0.005"]), true);
+    let r = run(
+        &fog(&fog_out, &["--depth", &ds(&depth), "--beta", "0.005"]),
+        true,
+    );
     assert_eq!(r.code, Some(1), "{}", r.stderr);
     assert!(
-        r.stderr.contains("beta_per_m: recorded 0.02, this run 0.005") && r.stderr.contains(crate::fog::MANIFEST_NAME),
+        r.stderr
+            .contains("beta_per_m: recorded 0.02, this run 0.005")
+            && r.stderr.contains(crate::fog::MANIFEST_NAME),
         "{}",
         r.stderr
     );
-    assert_eq!(std::fs::read(fog_out.join(crate::fog::MANIFEST_NAME)).unwrap(), manifest);
+    assert_eq!(
+        std::fs::read(fog_out.join(crate::fog::MANIFEST_NAME)).unwrap(),
+        manifest
+    );
     // another airlight too
-    let r = run(&fog(&fog_out, &["--depth", &ds(&depth), "--beta", "0.02", "--airlight", "0.9,0.9,0.9"]), false);
+    let r = run(
+        &fog(
+            &fog_out,
+            &[
+                "--depth",
+                &ds(&depth),
+                "--beta",
+                "0.02",
+                "--airlight",
+                "0.9,0.9,0.9",
+            ],
+        ),
+        false,
+    );
     assert_eq!(r.code, Some(1), "{}", r.stderr);
     assert!(r.stderr.contains("airlight: recorded"), "{}", r.stderr);
     // the same settings again: "0 new", the manifest says complete
-    let again = run(&fog(&fog_out, &["--depth", &ds(&depth), "--beta", "0.02"]), false);
+    let again = run(
+        &fog(&fog_out, &["--depth", &ds(&depth), "--beta", "0.02"]),
+        false,
+    );
     assert_eq!(again.code, Some(0), "{}", again.stderr);
-    let m: serde_json::Value = serde_json::from_slice(&std::fs::read(fog_out.join(crate::fog::MANIFEST_NAME)).unwrap()).unwrap();
-    assert_eq!((m["processed_this_run"].as_u64(), m["skipped_already_done"].as_u64(), m["complete"].as_bool()), (Some(0), Some(3), Some(true)));
+    let m: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(fog_out.join(crate::fog::MANIFEST_NAME)).unwrap())
+            .unwrap();
+    assert_eq!(
+        (
+            m["processed_this_run"].as_u64(),
+            m["skipped_already_done"].as_u64(),
+            m["complete"].as_bool()
+        ),
+        (Some(0), Some(3), Some(true))
+    );
     // finished frames without a manifest (a tree of an earlier build killed mid-run): refused
     std::fs::remove_file(fog_out.join(crate::fog::MANIFEST_NAME)).unwrap();
-    let r = run(&fog(&fog_out, &["--depth", &ds(&depth), "--beta", "0.005"]), false);
+    let r = run(
+        &fog(&fog_out, &["--depth", &ds(&depth), "--beta", "0.005"]),
+        false,
+    );
     assert_eq!(r.code, Some(1), "{}", r.stderr);
-    assert!(r.stderr.contains("3 frames are already fogged but there is no"), "{}", r.stderr);
+    assert!(
+        r.stderr
+            .contains("3 frames are already fogged but there is no"),
+        "{}",
+        r.stderr
+    );
     // single-image mode writes all its outputs when it can
     let r = run(
         &strs(&[
-            "fog", "--image", &ds(&img), "--depth", &ds(&dep), "--intrinsics", "40,40,24,16",
-            "--out", &ds(&single), "--save-depth", &ds(&d.join("single/depth.png")),
+            "fog",
+            "--image",
+            &ds(&img),
+            "--depth",
+            &ds(&dep),
+            "--intrinsics",
+            "40,40,24,16",
+            "--out",
+            &ds(&single),
+            "--save-depth",
+            &ds(&d.join("single/depth.png")),
         ]),
         false,
     );
     assert_eq!(r.code, Some(0), "{}", r.stderr);
-    assert_eq!(tree(&d.join("single")), vec![PathBuf::from("depth.png"), PathBuf::from("foggy.png")]);
+    assert_eq!(
+        tree(&d.join("single")),
+        vec![PathBuf::from("depth.png"), PathBuf::from("foggy.png")]
+    );
 }

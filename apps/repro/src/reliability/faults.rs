@@ -82,10 +82,16 @@ fn fog_killed_anywhere_then_rerun_gives_the_uninterrupted_tree() {
     let out = d.join("killed");
     let mut sizes = Vec::new();
     for point in FOG_POINTS {
-        killed(&repro(&args(&out), &[(crate::fsutil::FAULT_ENV, point)]), point);
+        killed(
+            &repro(&args(&out), &[(crate::fsutil::FAULT_ENV, point)]),
+            point,
+        );
         sizes.push(tree(&out).len() - temporaries(&out).len());
         if point.starts_with("write.") {
-            assert!(!temporaries(&out).is_empty(), "{point}: no temporary left to clean");
+            assert!(
+                !temporaries(&out).is_empty(),
+                "{point}: no temporary left to clean"
+            );
         }
     }
     // manifest staged only; + manifest and the 3 copies; + 2 frames; + one frame's image alone
@@ -221,20 +227,34 @@ fn train_killed_anywhere_then_resumed_loses_and_repeats_no_step() {
     let straight = d.join("straight");
     ok(&repro(&args(&straight, false), &[]), "uninterrupted train");
     let want_losses = losses_by_step(&straight.join("log.jsonl"));
-    assert_eq!(want_losses.keys().copied().collect::<Vec<_>>(), vec![1, 2, 3, 4]);
+    assert_eq!(
+        want_losses.keys().copied().collect::<Vec<_>>(),
+        vec![1, 2, 3, 4]
+    );
     let want = tensors(&straight.join("checkpoints/step-00000004"));
     assert!(!want.is_empty());
     let out = d.join("killed");
     let mut prev: Option<u64> = None;
     for (i, point) in TRAIN_POINTS.iter().enumerate() {
-        killed(&repro(&args(&out, i > 0), &[(crate::fsutil::FAULT_ENV, point)]), point);
+        killed(
+            &repro(&args(&out, i > 0), &[(crate::fsutil::FAULT_ENV, point)]),
+            point,
+        );
         if let Some(p) = prev {
             started_within_one_interval(&out, p, point);
         }
         if point.starts_with("ckpt.") && !point.starts_with("ckpt.renamed") {
-            assert!(!temporaries(&out).is_empty(), "{point}: no temporary left to clean");
+            assert!(
+                !temporaries(&out).is_empty(),
+                "{point}: no temporary left to clean"
+            );
         }
-        prev = Some(logged_steps(&out.join("log.jsonl")).last().copied().unwrap_or(0));
+        prev = Some(
+            logged_steps(&out.join("log.jsonl"))
+                .last()
+                .copied()
+                .unwrap_or(0),
+        );
     }
     ok(&repro(&args(&out, true), &[]), "the last resume");
     started_within_one_interval(&out, prev.unwrap_or(0), "the last resume");
@@ -251,12 +271,19 @@ fn train_killed_anywhere_then_resumed_loses_and_repeats_no_step() {
     )
     .unwrap();
     assert_eq!(latest["step"], 4);
-    assert_eq!(events.last().map(|e| e.0.as_str()), Some("end"), "{events:?}");
+    assert_eq!(
+        events.last().map(|e| e.0.as_str()),
+        Some("end"),
+        "{events:?}"
+    );
     // the same losses and the same final tensors (networks and both Adam states) as the
     // uninterrupted run, bit for bit
     assert_eq!(losses_by_step(&out.join("log.jsonl")), want_losses);
     let got = tensors(&out.join("checkpoints/step-00000004"));
-    assert_eq!(got.keys().collect::<Vec<_>>(), want.keys().collect::<Vec<_>>());
+    assert_eq!(
+        got.keys().collect::<Vec<_>>(),
+        want.keys().collect::<Vec<_>>()
+    );
     for (k, t) in &want {
         assert!(got[k].equal(t), "{k} differs from the uninterrupted run");
     }

@@ -25,15 +25,35 @@ const VALID_POSES: &str = "1 0 0 0 0 1 0 0 0 0 1 0\n1 0 0 0.1 0 1 0 0 0 0 1 0.9\
 const VALID_RAW: &str = "2011-09-26 13:02:25.964389445\n2011-09-26 13:02:26.068084525\n";
 
 const NASTY: [&str; 18] = [
-    "nan", "inf", "-inf", "1e999", "1e-400", "-0", "0x1f", "18446744073709551616", ":", "P2:",
-    "Tr:", "\n", " ", "\t", "#", "\u{feff}", "= 0", "[run]",
+    "nan",
+    "inf",
+    "-inf",
+    "1e999",
+    "1e-400",
+    "-0",
+    "0x1f",
+    "18446744073709551616",
+    ":",
+    "P2:",
+    "Tr:",
+    "\n",
+    " ",
+    "\t",
+    "#",
+    "\u{feff}",
+    "= 0",
+    "[run]",
 ];
 
 /// A valid text with up to 8 random edits.
 fn mutate(rng: &mut ChaCha8Rng, valid: &str) -> String {
     let mut b = valid.as_bytes().to_vec();
     for _ in 0..rng.gen_range(0..8) {
-        let at = if b.is_empty() { 0 } else { rng.gen_range(0..b.len()) };
+        let at = if b.is_empty() {
+            0
+        } else {
+            rng.gen_range(0..b.len())
+        };
         match rng.gen_range(0..4) {
             0 if !b.is_empty() => b[at] = rng.r#gen(),
             1 => {
@@ -60,7 +80,11 @@ fn arbitrary(rng: &mut ChaCha8Rng) -> String {
 fn fuzz(seed: u64, valid: &str, check: impl Fn(&str)) -> usize {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     for i in 0..CASES {
-        let text = if i % 2 == 0 { arbitrary(&mut rng) } else { mutate(&mut rng, valid) };
+        let text = if i % 2 == 0 {
+            arbitrary(&mut rng)
+        } else {
+            mutate(&mut rng, valid)
+        };
         if catch_unwind(AssertUnwindSafe(|| check(&text))).is_err() {
             panic!("parser panicked on case {i}: {text:?}");
         }
@@ -118,7 +142,11 @@ fn the_config_parser_never_panics_and_what_it_accepts_is_valid() {
     });
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     for i in 0..CASES {
-        let t = if i % 2 == 0 { arbitrary(&mut rng) } else { mutate(&mut rng, &demo) };
+        let t = if i % 2 == 0 {
+            arbitrary(&mut rng)
+        } else {
+            mutate(&mut rng, &demo)
+        };
         accepted += usize::from(TrainConfig::from_toml_str(&t).is_ok());
     }
     assert_eq!(cases, CASES);

@@ -27,8 +27,11 @@ fn child_entry() {
     let Ok(args) = std::env::var(CHILD_ENV) else {
         return;
     };
-    let argv = std::iter::once("repro".to_string())
-        .chain(args.split('\x1f').filter(|a| !a.is_empty()).map(String::from));
+    let argv = std::iter::once("repro".to_string()).chain(
+        args.split('\x1f')
+            .filter(|a| !a.is_empty())
+            .map(String::from),
+    );
     std::process::exit(crate::run_cli(argv));
 }
 

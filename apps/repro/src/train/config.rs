@@ -454,7 +454,11 @@ impl TrainConfig {
             ("loss.perceptual", l.perceptual, NON_NEGATIVE),
             ("loss.rec", l.rec, NON_NEGATIVE),
             ("loss.aux", l.aux, NON_NEGATIVE),
-            ("loss.normalised_mean_depth", l.normalised_mean_depth, NON_NEGATIVE),
+            (
+                "loss.normalised_mean_depth",
+                l.normalised_mean_depth,
+                NON_NEGATIVE,
+            ),
             ("model.pose_scale", m.pose_scale, POSITIVE),
             ("model.dropout", m.dropout, UNIT_OPEN),
             ("haze.omega", h.omega, UNIT_LEFT_OPEN),

@@ -18,8 +18,11 @@ fn child_entry() {
     let Ok(args) = std::env::var(CHILD_ENV) else {
         return;
     };
-    let argv = std::iter::once("fogvo-eval".to_string())
-        .chain(args.split('\x1f').filter(|a| !a.is_empty()).map(String::from));
+    let argv = std::iter::once("fogvo-eval".to_string()).chain(
+        args.split('\x1f')
+            .filter(|a| !a.is_empty())
+            .map(String::from),
+    );
     std::process::exit(super::run_cli(argv));
 }
 
@@ -45,10 +48,10 @@ fn fogvo_eval(args: &[&str]) -> Outcome {
     }
 }
 
-/// A straight trajectory of `n` frames, 1 m apart along z, as KITTI lines.
+/// A curved trajectory of `n` frames (`x = 0.1 i^2`, `z = i` metres, no rotation) as KITTI lines.
 fn line_poses(n: usize) -> String {
     (0..n)
-        .map(|i| format!("1 0 0 0 0 1 0 0 0 0 1 {}\n", i as f64))
+        .map(|i| format!("1 0 0 {} 0 1 0 0 0 0 1 {i}\n", 0.1 * (i * i) as f64))
         .collect()
 }
 
@@ -91,9 +94,7 @@ fn bad_input_table() {
     let p = |rel: &str| d.join(rel).display().to_string();
     let gt = write(&d.join("gt.txt"), &line_poses(10));
     let good = write(&d.join("good.txt"), &line_poses(10));
-    let mut doubled = line_poses(10);
-    doubled = doubled.replacen("1 0 0 0 0 1 0 1 0 0 1 1\n", "x", 0);
-    let lines: Vec<String> = doubled.lines().map(String::from).collect();
+    let lines: Vec<String> = line_poses(10).lines().map(String::from).collect();
     let mut bad_rot = lines.clone();
     bad_rot[3] = "2 0 0 0 0 2 0 0 0 0 2 3".into();
     write(&d.join("rot_doubled.txt"), &(bad_rot.join("\n") + "\n"));
@@ -101,16 +102,33 @@ fn bad_input_table() {
     reflect[4] = "1 0 0 0 0 1 0 0 0 0 -1 4".into();
     write(&d.join("reflection.txt"), &(reflect.join("\n") + "\n"));
     write(&d.join("short.txt"), &line_poses(3));
-    write(&d.join("nan.txt"), "1 0 0 0 0 1 0 0 0 0 1 0\n1 0 0 0 0 nan 0 0 0 0 1 0\n");
-    write(&d.join("word.txt"), "1 0 0 0 0 1 0 0 0 0 1 0\n1 0 0 0 0 x 0 0 0 0 1 0\n");
-    write(&d.join("cols.txt"), "1 0 0 0 0 1 0 0 0 0 1 0\n1 0 0 0 0 1 0 0 0 0 1\n");
-    write(&d.join("beyond.txt"), "0 1 0 0 0 0 1 0 0 0 0 1 0\n12 1 0 0 0 0 1 0 0 0 0 1 0\n");
-    write(&d.join("repeat.txt"), "0 1 0 0 0 0 1 0 0 0 0 1 0\n0 1 0 0 0 0 1 0 0 0 0 1 0\n");
+    write(
+        &d.join("nan.txt"),
+        "1 0 0 0 0 1 0 0 0 0 1 0\n1 0 0 0 0 nan 0 0 0 0 1 0\n",
+    );
+    write(
+        &d.join("word.txt"),
+        "1 0 0 0 0 1 0 0 0 0 1 0\n1 0 0 0 0 x 0 0 0 0 1 0\n",
+    );
+    write(
+        &d.join("cols.txt"),
+        "1 0 0 0 0 1 0 0 0 0 1 0\n1 0 0 0 0 1 0 0 0 0 1\n",
+    );
+    write(
+        &d.join("beyond.txt"),
+        "0 1 0 0 0 0 1 0 0 0 0 1 0\n12 1 0 0 0 0 1 0 0 0 0 1 0\n",
+    );
+    write(
+        &d.join("repeat.txt"),
+        "0 1 0 0 0 0 1 0 0 0 0 1 0\n0 1 0 0 0 0 1 0 0 0 0 1 0\n",
+    );
     // snippets: 20 frames of ground truth, 5-frame snippets
     let poses20 = write(&d.join("poses20.txt"), &line_poses(20));
     let times20 = write(
         &d.join("times20.txt"),
-        &(0..20).map(|i| format!("{}\n", i as f64 * 0.1)).collect::<String>(),
+        &(0..20)
+            .map(|i| format!("{}\n", i as f64 * 0.1))
+            .collect::<String>(),
     );
     let bad_times = write(&d.join("bad_times.txt"), "0\n0.1\nx\n");
     let few_times = write(&d.join("few_times.txt"), "0\n0.1\n0.2\n");
@@ -158,22 +176,47 @@ fn bad_input_table() {
     write(&pred_full.join(".000000.txt.tmp-4194321-0"), "garbage");
     let pred_orphan = d.join("pred_orphan");
     std::fs::create_dir_all(&pred_orphan).unwrap();
-    write(&pred_orphan.join("999999.txt"), "0 0 0 0 0 0 0 1\n0.1 0 0 1 0 0 0 1\n");
+    write(
+        &pred_orphan.join("999999.txt"),
+        "0 0 0 0 0 0 0 1\n0.1 0 0 1 0 0 0 1\n",
+    );
     // depth: two 16x8 maps, a leftover `.part.png`, a size mismatch and an 8-bit PNG
     let depth = |v: f32, w: usize| DepthMap::new(w, 8, vec![v; w * 8]).unwrap();
     let (gt_d, pred_d, bad_d) = (d.join("gt_d"), d.join("pred_d"), d.join("bad_d"));
     for name in ["0001.png", "0002.png"] {
-        write_depth_png(&{ std::fs::create_dir_all(&gt_d).unwrap(); gt_d.join(name) }, &depth(10.0, 16)).unwrap();
-        write_depth_png(&{ std::fs::create_dir_all(&pred_d).unwrap(); pred_d.join(name) }, &depth(12.0, 16)).unwrap();
+        write_depth_png(
+            &{
+                std::fs::create_dir_all(&gt_d).unwrap();
+                gt_d.join(name)
+            },
+            &depth(10.0, 16),
+        )
+        .unwrap();
+        write_depth_png(
+            &{
+                std::fs::create_dir_all(&pred_d).unwrap();
+                pred_d.join(name)
+            },
+            &depth(12.0, 16),
+        )
+        .unwrap();
     }
     write(&gt_d.join(".0003.png.4194321.part.png"), "torn");
     write(&pred_d.join(".0001.png.tmp-4194321-2"), "torn");
     std::fs::create_dir_all(&bad_d).unwrap();
     write_depth_png(&bad_d.join("0001.png"), &depth(12.0, 12)).unwrap();
-    image::GrayImage::new(16, 8).save(bad_d.join("0002.png")).unwrap();
+    image::GrayImage::new(16, 8)
+        .save(bad_d.join("0002.png"))
+        .unwrap();
 
     let traj = |pred: &str, extra: &[&str]| {
-        let mut v = s(&["eval-traj", "--gt", gt.to_str().unwrap(), "--pred", &p(pred)]);
+        let mut v = s(&[
+            "eval-traj",
+            "--gt",
+            gt.to_str().unwrap(),
+            "--pred",
+            &p(pred),
+        ]);
         v.extend(s(extra));
         v
     };
@@ -203,43 +246,237 @@ fn bad_input_table() {
     };
     let n_gt = gt_files.len().to_string();
     let cases = vec![
-        Case { name: "traj good", args: traj("good.txt", &[]), code: 0, stderr: vec![], stdout: s(&["ATE (m)"]) },
-        Case { name: "traj missing gt", args: s(&["eval-traj", "--gt", &p("none.txt"), "--pred", good.to_str().unwrap()]), code: 1, stderr: vec![p("none.txt")], stdout: vec![] },
-        Case { name: "traj word", args: traj("word.txt", &[]), code: 1, stderr: vec![p("word.txt") + ":2: column 6"], stdout: vec![] },
-        Case { name: "traj nan", args: traj("nan.txt", &[]), code: 1, stderr: vec![p("nan.txt") + ":2: column 6", "not finite".into()], stdout: vec![] },
-        Case { name: "traj columns", args: traj("cols.txt", &[]), code: 1, stderr: vec![p("cols.txt") + ":2: expected 12"], stdout: vec![] },
-        Case { name: "traj doubled rotation", args: traj("rot_doubled.txt", &[]), code: 1, stderr: vec![p("rot_doubled.txt") + ":4: the rotation is not a rotation matrix", "1e-3".into()], stdout: vec![] },
-        Case { name: "traj reflection", args: traj("reflection.txt", &[]), code: 1, stderr: vec![p("reflection.txt") + ":5:", "det R".into()], stdout: vec![] },
-        Case { name: "traj partial warns", args: traj("short.txt", &[]), code: 0, stderr: s(&["warning: partial evaluation", "3 of 10 ground-truth frames"]), stdout: s(&["ATE (m)"]) },
-        Case { name: "traj partial strict", args: traj("short.txt", &["--strict"]), code: 1, stderr: s(&["partial evaluation refused (--strict)", "3 of 10"]), stdout: vec![] },
-        Case { name: "traj frame beyond gt", args: traj("beyond.txt", &[]), code: 1, stderr: vec![p("beyond.txt") + ":2: predicted frame 12"], stdout: vec![] },
-        Case { name: "traj repeated index", args: traj("repeat.txt", &[]), code: 1, stderr: vec![p("repeat.txt") + ":2: frame index 0 repeats"], stdout: vec![] },
-        Case { name: "traj usage", args: s(&["eval-traj", "--gt", "a"]), code: 2, stderr: s(&["--pred"]), stdout: vec![] },
-        Case { name: "snippets bad times", args: s(&["snippets", "--poses", poses20.to_str().unwrap(), "--times", bad_times.to_str().unwrap(), "--out", &p("out_bad_times")]), code: 1, stderr: vec![bad_times.display().to_string() + ":3"], stdout: vec![] },
-        Case { name: "snippets times count", args: s(&["snippets", "--poses", poses20.to_str().unwrap(), "--times", few_times.to_str().unwrap(), "--out", &p("out_few_times")]), code: 1, stderr: vec![few_times.display().to_string()], stdout: vec![] },
-        Case { name: "snippets zero length", args: s(&["snippets", "--poses", poses20.to_str().unwrap(), "--times", times20.to_str().unwrap(), "--length", "1", "--out", &p("out_len1")]), code: 1, stderr: s(&["length"]), stdout: vec![] },
-        Case { name: "eval-snippets full, temporaries ignored", args: snip(&pred_full, &["--strict"]), code: 0, stderr: vec![], stdout: vec![format!("({n_gt} snippets)")] },
-        Case { name: "eval-snippets 2 of N warns", args: snip(&pred_two, &[]), code: 0, stderr: vec![format!("2 of {n_gt} ground-truth snippets predicted")], stdout: s(&["(2 snippets)"]) },
-        Case { name: "eval-snippets 2 of N strict", args: snip(&pred_two, &["--strict"]), code: 1, stderr: vec![format!("2 of {n_gt}"), "refused".into()], stdout: vec![] },
-        Case { name: "eval-snippets short warns", args: snip(&pred_short, &[]), code: 0, stderr: vec![format!("{} (3 of 5 frames)", gt_files[1])], stdout: vec![] },
-        Case { name: "eval-snippets short strict", args: snip(&pred_short, &["--strict"]), code: 1, stderr: vec![format!("{} (3 of 5 frames)", gt_files[1]), "refused".into()], stdout: vec![] },
-        Case { name: "eval-snippets orphan", args: snip(&pred_orphan, &[]), code: 1, stderr: s(&["999999.txt: no counterpart"]), stdout: vec![] },
-        Case { name: "eval-depth good, temporaries ignored", args: depth_args(&pred_d, &[]), code: 0, stderr: vec![], stdout: s(&["(2 images"]) },
-        Case { name: "eval-depth size", args: depth_args(&bad_d, &[]), code: 1, stderr: s(&["0001.png: size 12x8 differs"]), stdout: vec![] },
-        Case { name: "eval-depth cap 0", args: depth_args(&pred_d, &["--cap", "0"]), code: 1, stderr: s(&["cap_m"]), stdout: vec![] },
-        Case { name: "eval-depth cap nan", args: depth_args(&pred_d, &["--cap", "NaN"]), code: 1, stderr: s(&["cap_m"]), stdout: vec![] },
+        Case {
+            name: "traj good",
+            args: traj("good.txt", &[]),
+            code: 0,
+            stderr: vec![],
+            stdout: s(&["ATE (m)"]),
+        },
+        Case {
+            name: "traj missing gt",
+            args: s(&[
+                "eval-traj",
+                "--gt",
+                &p("none.txt"),
+                "--pred",
+                good.to_str().unwrap(),
+            ]),
+            code: 1,
+            stderr: vec![p("none.txt")],
+            stdout: vec![],
+        },
+        Case {
+            name: "traj word",
+            args: traj("word.txt", &[]),
+            code: 1,
+            stderr: vec![p("word.txt") + ":2: column 6"],
+            stdout: vec![],
+        },
+        Case {
+            name: "traj nan",
+            args: traj("nan.txt", &[]),
+            code: 1,
+            stderr: vec![p("nan.txt") + ":2: column 6", "not finite".into()],
+            stdout: vec![],
+        },
+        Case {
+            name: "traj columns",
+            args: traj("cols.txt", &[]),
+            code: 1,
+            stderr: vec![p("cols.txt") + ":2: expected 12"],
+            stdout: vec![],
+        },
+        Case {
+            name: "traj doubled rotation",
+            args: traj("rot_doubled.txt", &[]),
+            code: 1,
+            stderr: vec![
+                p("rot_doubled.txt") + ":4: the rotation is not a rotation matrix",
+                "1e-3".into(),
+            ],
+            stdout: vec![],
+        },
+        Case {
+            name: "traj reflection",
+            args: traj("reflection.txt", &[]),
+            code: 1,
+            stderr: vec![p("reflection.txt") + ":5:", "det R".into()],
+            stdout: vec![],
+        },
+        Case {
+            name: "traj partial warns",
+            args: traj("short.txt", &[]),
+            code: 0,
+            stderr: s(&["warning: partial evaluation", "3 of 10 ground-truth frames"]),
+            stdout: s(&["ATE (m)"]),
+        },
+        Case {
+            name: "traj partial strict",
+            args: traj("short.txt", &["--strict"]),
+            code: 1,
+            stderr: s(&["partial evaluation refused (--strict)", "3 of 10"]),
+            stdout: vec![],
+        },
+        Case {
+            name: "traj frame beyond gt",
+            args: traj("beyond.txt", &[]),
+            code: 1,
+            stderr: vec![p("beyond.txt") + ":2: predicted frame 12"],
+            stdout: vec![],
+        },
+        Case {
+            name: "traj repeated index",
+            args: traj("repeat.txt", &[]),
+            code: 1,
+            stderr: vec![p("repeat.txt") + ":2: frame index 0 repeats"],
+            stdout: vec![],
+        },
+        Case {
+            name: "traj usage",
+            args: s(&["eval-traj", "--gt", "a"]),
+            code: 2,
+            stderr: s(&["--pred"]),
+            stdout: vec![],
+        },
+        Case {
+            name: "snippets bad times",
+            args: s(&[
+                "snippets",
+                "--poses",
+                poses20.to_str().unwrap(),
+                "--times",
+                bad_times.to_str().unwrap(),
+                "--out",
+                &p("out_bad_times"),
+            ]),
+            code: 1,
+            stderr: vec![bad_times.display().to_string() + ":3"],
+            stdout: vec![],
+        },
+        Case {
+            name: "snippets times count",
+            args: s(&[
+                "snippets",
+                "--poses",
+                poses20.to_str().unwrap(),
+                "--times",
+                few_times.to_str().unwrap(),
+                "--out",
+                &p("out_few_times"),
+            ]),
+            code: 1,
+            stderr: vec![few_times.display().to_string()],
+            stdout: vec![],
+        },
+        Case {
+            name: "snippets zero length",
+            args: s(&[
+                "snippets",
+                "--poses",
+                poses20.to_str().unwrap(),
+                "--times",
+                times20.to_str().unwrap(),
+                "--length",
+                "1",
+                "--out",
+                &p("out_len1"),
+            ]),
+            code: 1,
+            stderr: s(&["length"]),
+            stdout: vec![],
+        },
+        Case {
+            name: "eval-snippets full, temporaries ignored",
+            args: snip(&pred_full, &["--strict"]),
+            code: 0,
+            stderr: vec![],
+            stdout: vec![format!("({n_gt} snippets)")],
+        },
+        Case {
+            name: "eval-snippets 2 of N warns",
+            args: snip(&pred_two, &[]),
+            code: 0,
+            stderr: vec![format!("2 of {n_gt} ground-truth snippets predicted")],
+            stdout: s(&["(2 snippets)"]),
+        },
+        Case {
+            name: "eval-snippets 2 of N strict",
+            args: snip(&pred_two, &["--strict"]),
+            code: 1,
+            stderr: vec![format!("2 of {n_gt}"), "refused".into()],
+            stdout: vec![],
+        },
+        Case {
+            name: "eval-snippets short warns",
+            args: snip(&pred_short, &[]),
+            code: 0,
+            stderr: vec![format!("{} (3 of 5 frames)", gt_files[1])],
+            stdout: vec![],
+        },
+        Case {
+            name: "eval-snippets short strict",
+            args: snip(&pred_short, &["--strict"]),
+            code: 1,
+            stderr: vec![format!("{} (3 of 5 frames)", gt_files[1]), "refused".into()],
+            stdout: vec![],
+        },
+        Case {
+            name: "eval-snippets orphan",
+            args: snip(&pred_orphan, &[]),
+            code: 1,
+            stderr: s(&["999999.txt: no counterpart"]),
+            stdout: vec![],
+        },
+        Case {
+            name: "eval-depth good, temporaries ignored",
+            args: depth_args(&pred_d, &[]),
+            code: 0,
+            stderr: vec![],
+            stdout: s(&["(2 images"]),
+        },
+        Case {
+            name: "eval-depth size",
+            args: depth_args(&bad_d, &[]),
+            code: 1,
+            stderr: s(&["0001.png: size 12x8 differs"]),
+            stdout: vec![],
+        },
+        Case {
+            name: "eval-depth cap 0",
+            args: depth_args(&pred_d, &["--cap", "0"]),
+            code: 1,
+            stderr: s(&["cap_m"]),
+            stdout: vec![],
+        },
+        Case {
+            name: "eval-depth cap nan",
+            args: depth_args(&pred_d, &["--cap", "NaN"]),
+            code: 1,
+            stderr: s(&["cap_m"]),
+            stdout: vec![],
+        },
     ];
     let n = cases.len();
     for c in cases {
         let args: Vec<&str> = c.args.iter().map(String::as_str).collect();
         let r = fogvo_eval(&args);
-        let ctx = format!("case `{}`: stdout {:?} stderr {:?}", c.name, r.stdout, r.stderr);
+        let ctx = format!(
+            "case `{}`: stdout {:?} stderr {:?}",
+            c.name, r.stdout, r.stderr
+        );
         assert_eq!(r.code, Some(c.code), "{ctx}");
         for want in &c.stderr {
-            assert!(r.stderr.contains(want.as_str()), "{ctx}: stderr lacks {want:?}");
+            assert!(
+                r.stderr.contains(want.as_str()),
+                "{ctx}: stderr lacks {want:?}"
+            );
         }
         for want in &c.stdout {
-            assert!(r.stdout.contains(want.as_str()), "{ctx}: stdout lacks {want:?}");
+            assert!(
+                r.stdout.contains(want.as_str()),
+                "{ctx}: stdout lacks {want:?}"
+            );
         }
         // an ordinary error: one message line, no backtrace although RUST_BACKTRACE=1
         assert!(!r.stderr.to_lowercase().contains("backtrace"), "{ctx}");
@@ -250,6 +487,10 @@ fn bad_input_table() {
     assert_eq!(n, 25);
     // nothing partial written by the failed `snippets` runs
     for out in ["out_bad_times", "out_few_times", "out_len1"] {
-        assert!(files_in(&d.join(out)).is_empty(), "{out}: {:?}", files_in(&d.join(out)));
+        assert!(
+            files_in(&d.join(out)).is_empty(),
+            "{out}: {:?}",
+            files_in(&d.join(out))
+        );
     }
 }

@@ -22,8 +22,22 @@ const VALID_TIMES: &str = "0.000000e+00\n1.037359e-01\n2.074719e-01\n\n3.112078e
 
 /// Tokens that parsers have historically choked on.
 const NASTY: [&str; 16] = [
-    "nan", "NaN", "inf", "-inf", "1e999", "-0", "0x10", "18446744073709551616", "#", ",", "\t",
-    "\r\n", "\u{feff}", "\u{0}", "-", "1e-400",
+    "nan",
+    "NaN",
+    "inf",
+    "-inf",
+    "1e999",
+    "-0",
+    "0x10",
+    "18446744073709551616",
+    "#",
+    ",",
+    "\t",
+    "\r\n",
+    "\u{feff}",
+    "\u{0}",
+    "-",
+    "1e-400",
 ];
 
 /// A valid file with up to 8 edits: replace a byte, insert a nasty token, delete a span, or cut.
@@ -58,14 +72,21 @@ fn arbitrary_text() -> impl Strategy<Value = String> {
 fn check_kitti(text: &str) {
     if let Ok(t) = parse_kitti_poses(text, Path::new("fuzz.txt")) {
         assert!(!t.is_empty());
-        assert!(t.entries.iter().all(|e| e.pose.iter().all(|v| v.is_finite())));
+        assert!(
+            t.entries
+                .iter()
+                .all(|e| e.pose.iter().all(|v| v.is_finite()))
+        );
         let _ = t.check_rotations(ROTATION_TOLERANCE);
     }
 }
 
 fn check_tum(text: &str) {
     if let Ok(p) = parse_tum(text, Path::new("fuzz.txt")) {
-        assert!(p.iter().all(|q| q.time.is_finite() && q.translation.iter().all(|v| v.is_finite())));
+        assert!(
+            p.iter()
+                .all(|q| q.time.is_finite() && q.translation.iter().all(|v| v.is_finite()))
+        );
         // the snippet ATE of a file against itself never panics (it may be degenerate)
         let _ = snippet_ate(&p, &p, Path::new("fuzz.txt"));
     }
@@ -79,7 +100,12 @@ fn check_times(text: &str) {
 
 #[test]
 fn the_valid_seeds_parse() {
-    assert_eq!(parse_kitti_poses(VALID_KITTI, Path::new("k")).unwrap().len(), 3);
+    assert_eq!(
+        parse_kitti_poses(VALID_KITTI, Path::new("k"))
+            .unwrap()
+            .len(),
+        3
+    );
     assert_eq!(parse_tum(VALID_TUM, Path::new("t")).unwrap().len(), 3);
     assert_eq!(parse_times(VALID_TIMES, Path::new("s")).unwrap().len(), 4);
 }
