@@ -136,7 +136,7 @@ fn started_within_one_interval(out: &Path, last_logged: u64, point: &str) {
         .filter_map(|l| serde_json::from_str::<Value>(l).ok())
         .filter(|v| v["event"] == "resume" || v["event"] == "start")
         .filter_map(|v| v["step"].as_u64())
-        .last()
+        .next_back()
         .unwrap();
     assert!(
         started + 2 >= last_logged,

@@ -155,12 +155,15 @@ pub fn read_jsonl_for_resume(path: &Path) -> Result<Vec<Value>> {
     Ok(values)
 }
 
+/// A bad line: its 1-based number and the parse error.
+type BadLine = (usize, serde_json::Error);
+
 /// The parsed lines, and the number and error of a bad last line; a bad line before the last is an
 /// error.
-fn read_jsonl_lines(path: &Path) -> Result<(Vec<Value>, Option<(usize, serde_json::Error)>)> {
+fn read_jsonl_lines(path: &Path) -> Result<(Vec<Value>, Option<BadLine>)> {
     let f = File::open(path).with_context(|| format!("opening {}", path.display()))?;
     let mut out = Vec::new();
-    let mut bad: Option<(usize, serde_json::Error)> = None;
+    let mut bad: Option<BadLine> = None;
     for (i, line) in BufReader::new(f).split(b'\n').enumerate() {
         let line = line.with_context(|| format!("reading {}", path.display()))?;
         let text = String::from_utf8_lossy(&line);
