@@ -36,7 +36,8 @@ use crate::eval::seq::{list_files, load_image};
 use crate::eval::{Model, SNIPPET_LENGTH};
 use crate::train::checkpoint;
 use crate::train::model::{DEPTH, POSE, pose_config};
-use crate::train::rundir::{RunDir, commit_tmp, tmp_path, write_atomic};
+use crate::fsutil::tmp_file_for;
+use crate::train::rundir::{RunDir, write_atomic};
 
 /// The exporter, run with the project's Python.
 const EXPORT_SCRIPT: &str = include_str!("../../../scripts/export_onnx.py");
@@ -356,9 +357,11 @@ pub fn run(a: &ExportArgs) -> Result<CheckReport> {
     let (image, snippet) = probe(a.images.as_deref(), h, w, a.snippet_length)?;
     let named = reference(&model, &image, &snippet)?;
     let ref_path = a.out.join("reference.safetensors");
-    Tensor::write_safetensors(&named, tmp_path(&ref_path))
+    let tmp = tmp_file_for(&ref_path);
+    Tensor::write_safetensors(&named, &tmp)
         .with_context(|| format!("writing {}", ref_path.display()))?;
-    commit_tmp(&ref_path)?;
+    std::fs::rename(&tmp, &ref_path)
+        .with_context(|| format!("renaming {} -> {}", tmp.display(), ref_path.display()))?;
     let spec_path = a.out.join("model.json");
     write_atomic(&spec_path, serde_json::to_string_pretty(&spec)?.as_bytes())?;
 

@@ -27,7 +27,6 @@ pub mod snippets;
 pub mod cli;
 
 pub use error::{MetricsError, Result};
-pub(crate) use fsutil::write_atomic;
 
 #[cfg(test)]
 mod tests;
