@@ -61,6 +61,8 @@ run-examples:
 # `make publish-check`: packages the five library crates as crates.io would take them and builds each
 # from its package alone (`cargo publish --workspace --dry-run`: siblings resolve from the packages made
 # in the same run, so the crates need not be on crates.io yet; repro and the tests are publish = false).
+# Not in .ci/run: the verification builds every dependency again in the dev profile (19 min cold on the
+# shared 2-core dev machine).
 publish-check: setup
 	$(CARGO) publish --workspace --dry-run --allow-dirty
 
