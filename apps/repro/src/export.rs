@@ -49,7 +49,7 @@ const PROBE_BATCH: i64 = 2;
 /// Lines of the exporter's stderr quoted when it fails.
 const STDERR_LINES: usize = 20;
 /// Seed of the random probe input.
-const PROBE_SEED: u64 = 0x0f09_0e;
+const PROBE_SEED: u64 = 0x000f_090e;
 
 /// `repro export` arguments.
 #[derive(clap::Args, Debug)]
