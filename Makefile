@@ -76,20 +76,21 @@ fmt:
 bench: setup
 	$(CARGO) bench --workspace
 
-# `make demo`: render a small embedded world (11 sequences x 80 frames at 64x192) if absent, train the
+# `make demo`: render the embedded world driven along KITTI's trajectories (the first 300 frames of each of
+# 00-10 at 64x192, KITTI-like light, fog beta 0.02) if absent, train the
 # complete method with tiny networks on the CPU (configs/demo.toml), evaluate it beside two trivial
 # baselines and write runs/demo/report.md (tables, plots).
 REPRO := ./target/release/repro
-DEMO_DATA := data/demo
+DEMO_DATA := data/demo-kitti
 DEMO_OUT := runs/demo
 
 demo: build
-	@test -f $(DEMO_DATA)/manifest.json || $(REPRO) synth --out $(DEMO_DATA) --sequences 11 --frames 80 --size 64x192 --quiet
+	@test -f $(DEMO_DATA)/manifest.json || $(REPRO) synth --out $(DEMO_DATA) --trajectory kitti --frames 300 --size 64x192 --quiet
 	$(REPRO) ablation --configs configs --variants demo --data $(DEMO_DATA) --out $(DEMO_OUT) --device cpu --baselines --quiet
 	@echo "demo report: $(DEMO_OUT)/report.md"
 
 # `make reproduce-synthetic`: the five ablation variants on the embedded world at 128x416 (data/synth,
-# 11 sequences x 300 frames); resumable (rerun to continue). On CPU (the default) every variant takes its
+# KITTI trajectories, the first 300 frames of 00-10); resumable (rerun to continue). On CPU (the default) every variant takes its
 # sizes and schedule from configs/synthetic-cpu.toml (small networks, 1500 steps) and only its [method]
 # from configs/<variant>.toml; PAPER=1 trains the paper-size networks of configs/<variant>.toml instead
 # (20000 steps; meant for a GPU, DEVICE=cuda). SYNTH_STEPS=N overrides the number of steps.
@@ -101,7 +102,7 @@ PAPER ?=
 SYNTH_BASE := $(if $(PAPER),,--base configs/synthetic-cpu.toml)
 
 reproduce-synthetic: build
-	@test -f $(SYNTH_DATA)/manifest.json || $(REPRO) synth --out $(SYNTH_DATA) --sequences 11 --frames 300 --size 128x416
+	@test -f $(SYNTH_DATA)/manifest.json || $(REPRO) synth --out $(SYNTH_DATA) --trajectory kitti --frames 300 --size 128x416
 	$(REPRO) ablation --configs configs $(SYNTH_BASE) --data $(SYNTH_DATA) --out $(SYNTH_OUT) --device $(DEVICE) --baselines --resume --quiet $(if $(SYNTH_STEPS),--steps $(SYNTH_STEPS))
 	@echo "tables: $(SYNTH_OUT)/tables.md, report: $(SYNTH_OUT)/report.md"
 

@@ -34,9 +34,9 @@ use fogvo_warp::{MAX_DEPTH, MIN_DEPTH};
 
 use crate::eval::seq::{list_files, load_image};
 use crate::eval::{Model, SNIPPET_LENGTH};
+use crate::fsutil::tmp_file_for;
 use crate::train::checkpoint;
 use crate::train::model::{DEPTH, POSE, pose_config};
-use crate::fsutil::tmp_file_for;
 use crate::train::rundir::{RunDir, write_atomic};
 
 /// The exporter, run with the project's Python.

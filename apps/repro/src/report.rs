@@ -209,7 +209,10 @@ pub const COMPARISON_ROWS: [(&str, &str); 2] = [
 ];
 
 fn comparison_label(variant: &str) -> Option<&'static str> {
-    COMPARISON_ROWS.iter().find(|(k, _)| *k == variant).map(|(_, l)| *l)
+    COMPARISON_ROWS
+        .iter()
+        .find(|(k, _)| *k == variant)
+        .map(|(_, l)| *l)
 }
 
 /// Label of a variant in the paper's words (the config name when it is not one of the five).
@@ -590,16 +593,36 @@ mod tests {
             extra: vec![],
         };
         let md = tables_markdown(&inp);
-        let t2 = md.split("## Table 2").nth(1).unwrap().split("## Table 3").next().unwrap();
+        let t2 = md
+            .split("## Table 2")
+            .nth(1)
+            .unwrap()
+            .split("## Table 3")
+            .next()
+            .unwrap();
         assert!(
             t2.contains("| Monodepth2 (Godard et al., ICCV 2019) (measured here, configs/monodepth2.toml) | 50m | 0.222 |"),
             "{t2}"
         );
         let t4 = md.split("## Table 4").nth(1).unwrap();
-        assert!(t4.contains("(measured here, configs/monodepth2.toml) | 0.0211 ± 0.0101 | not evaluated |"), "{t4}");
+        assert!(
+            t4.contains(
+                "(measured here, configs/monodepth2.toml) | 0.0211 ± 0.0101 | not evaluated |"
+            ),
+            "{t4}"
+        );
         let t1 = md.split("## Table 2").next().unwrap();
-        let t3 = md.split("## Table 3").nth(1).unwrap().split("## Table 4").next().unwrap();
-        assert!(!t1.contains("0.222") && !t3.contains("0.0211"), "not an ablation row");
+        let t3 = md
+            .split("## Table 3")
+            .nth(1)
+            .unwrap()
+            .split("## Table 4")
+            .next()
+            .unwrap();
+        assert!(
+            !t1.contains("0.222") && !t3.contains("0.0211"),
+            "not an ablation row"
+        );
     }
 
     #[test]

@@ -87,8 +87,19 @@ fn one_step_of_every_variant_updates_every_network_and_both_optimisers() {
         let cfg = tiny(variant);
         let mut t = Trainer::new(&cfg, Device::Cpu, None).unwrap();
         let before = snapshot(&t.nets.all_stores());
-        let batch = world_batch(&root, &cfg, 0);
-        let (losses, _) = t.train_step(&batch).unwrap();
+        // A zero-weight pose regressor (`[recipe] initial_pose`) passes no gradient to the layers
+        // below it on the first step: every parameter moves by the second.
+        let steps = if cfg.recipe.initial_pose.is_empty() {
+            1
+        } else {
+            2
+        };
+        let mut losses = None;
+        for step in 0..steps {
+            let batch = world_batch(&root, &cfg, step);
+            losses = Some(t.train_step(&batch).unwrap().0);
+        }
+        let losses = losses.unwrap();
         for (k, v) in &losses.values {
             assert!(v.is_finite(), "{variant}: {k} = {v}");
         }
@@ -117,11 +128,11 @@ fn one_step_of_every_variant_updates_every_network_and_both_optimisers() {
             cfg.method.multitask_depth,
             "{variant}"
         );
-        // Both optimisers stepped once.
-        assert_eq!(t.adam_g.step_count(), 1, "{variant}");
+        // Both optimisers stepped once per step.
+        assert_eq!(t.adam_g.step_count(), steps, "{variant}");
         assert_eq!(
             t.adam_d.as_ref().map(|a| a.step_count()),
-            Some(1),
+            Some(steps),
             "{variant}"
         );
         // Every network's parameters moved.
@@ -156,7 +167,7 @@ fn one_step_of_every_variant_updates_every_network_and_both_optimisers() {
         if cfg.method.backward_half {
             assert_eq!(
                 (t.calls.backward_pose, t.calls.backward_warp),
-                (1, scales),
+                (steps as usize, scales * steps as usize),
                 "{variant}"
             );
         } else {
@@ -380,38 +391,41 @@ fn recipe_options_change_their_loss_and_stay_finite() {
     let options: [(&str, &str, SetOption); 9] = [
         ("configs' defaults", "photometric_fwd", |c| {
             assert!(
-                c.recipe.depth_unit == DepthUnit::Image
-                    && c.recipe.target == Target::Pair
+                c.recipe.depth_unit == DepthUnit::Snippet
+                    && c.recipe.target == Target::Centre
+                    && c.recipe.auto_mask
+                    && c.recipe.full_resolution_scales
+                    && c.recipe.backward_pose_bn == BatchNormMode::Eval
                     && c.model.pyramid_grid == Grid::Stride
             )
         }),
         // Only the coarse scales' losses differ (scale 0 is full size either way).
-        ("full_resolution_scales", "photometric_fwd", |c| {
-            c.recipe.full_resolution_scales = true
+        ("full_resolution_scales = false", "photometric_fwd", |c| {
+            c.recipe.full_resolution_scales = false
         }),
-        // The configs use the mean-normalised depth; bounded is DESIGN.md's.
+        // Bounded is DESIGN.md's depth; image and batch are the other mean-normalised units.
         ("depth_unit = bounded", "photometric_fwd", |c| {
             c.recipe.depth_unit = DepthUnit::Bounded
         }),
         ("depth_unit = batch", "photometric_fwd", |c| {
             c.recipe.depth_unit = DepthUnit::Batch
         }),
-        ("depth_unit = snippet", "photometric_fwd", |c| {
-            c.recipe.depth_unit = DepthUnit::Snippet
+        ("depth_unit = image", "photometric_fwd", |c| {
+            c.recipe.depth_unit = DepthUnit::Image
         }),
         // Other decoders (the same weights) and other coarse images and intrinsics.
         ("pyramid_grid = centre", "photometric_fwd", |c| {
             c.model.pyramid_grid = Grid::Centre
         }),
-        ("target = centre", "photometric_fwd", |c| {
-            c.recipe.target = Target::Centre
+        ("target = pair", "photometric_fwd", |c| {
+            c.recipe.target = Target::Pair
         }),
-        ("auto_mask", "photometric_fwd", |c| {
-            c.recipe.auto_mask = true
+        ("auto_mask = false", "photometric_fwd", |c| {
+            c.recipe.auto_mask = false
         }),
-        // Eval-mode batch norm changes only the backward half's pose pass.
-        ("backward_pose_bn = eval", "photometric_bwd", |c| {
-            c.recipe.backward_pose_bn = BatchNormMode::Eval
+        // Train-mode batch norm changes only the backward half's pose pass.
+        ("backward_pose_bn = train", "photometric_bwd", |c| {
+            c.recipe.backward_pose_bn = BatchNormMode::Train
         }),
     ];
     let mut results = Vec::new();
@@ -437,7 +451,7 @@ fn recipe_options_change_their_loss_and_stay_finite() {
                 "{name}: {k}"
             );
         }
-        if name == "auto_mask" {
+        if name == "configs' defaults" {
             let a = losses.values["auto_masked"];
             assert!(a > 0.0 && a < 1.0, "auto_masked {a}");
         }
