@@ -52,6 +52,11 @@ pub struct AblationArgs {
     /// Evaluate depth on every n-th test frame.
     #[arg(long, default_value_t = 1)]
     pub every: usize,
+    /// Also score each variant's poses with their rotations refined by N iterations of direct
+    /// photometric alignment on its depth (`repro eval pose --refine`), as extra rows
+    /// "<variant> + rotation refinement" (0 = no such rows).
+    #[arg(long, default_value_t = 0)]
+    pub refine_pose: usize,
     /// No progress bars.
     #[arg(long)]
     pub quiet: bool,
@@ -75,6 +80,9 @@ pub struct ReportArgs {
     /// Evaluate depth on every n-th test frame.
     #[arg(long, default_value_t = 1)]
     pub every: usize,
+    /// Also score the poses with refined rotations (see `repro ablation --refine-pose`).
+    #[arg(long, default_value_t = 0)]
+    pub refine_pose: usize,
     /// Device.
     #[arg(long, default_value = "auto")]
     pub device: String,
@@ -158,6 +166,7 @@ pub fn ablation(a: &AblationArgs) -> Result<()> {
         &a.out,
         a.baselines,
         a.every,
+        a.refine_pose,
         &device,
     )
 }
@@ -179,8 +188,14 @@ pub fn report_cmd(a: &ReportArgs) -> Result<()> {
         &a.out,
         a.baselines,
         a.every,
+        a.refine_pose,
         &a.device,
     )
+}
+
+/// The row name of a variant's poses with refined rotations.
+fn refined_label(variant: &str) -> String {
+    format!("{} + rotation refinement", report::label(variant))
 }
 
 /// The full-trajectory metrics of the sequences that have them.
@@ -196,6 +211,8 @@ fn trajectories(
 struct Evaluated {
     result: VariantResult,
     poses: BTreeMap<String, PoseResult>,
+    /// The poses with refined rotations (empty without `--refine-pose`).
+    refined: BTreeMap<String, PoseResult>,
     cfg: Option<TrainConfig>,
     step: u64,
 }
@@ -204,6 +221,7 @@ fn evaluate_run(
     rec: &RunRecord,
     data: Option<&Path>,
     every: usize,
+    refine: usize,
     device: tch::Device,
 ) -> Evaluated {
     let failed = |why: String| Evaluated {
@@ -214,6 +232,7 @@ fn evaluate_run(
             trajectory: BTreeMap::new(),
         },
         poses: BTreeMap::new(),
+        refined: BTreeMap::new(),
         cfg: None,
         step: 0,
     };
@@ -234,13 +253,35 @@ fn evaluate_run(
     let mut poses = BTreeMap::new();
     let mut pose_err = None;
     for s in &model.cfg.data.test_sequences {
-        match eval::eval_pose_sequence(&model, &data_root, s, &out.join("pose")) {
+        match eval::eval_pose_sequence(
+            &model,
+            &data_root,
+            s,
+            &out.join("pose"),
+            &eval::refine::RefineOptions::new(0),
+        ) {
             Ok(r) => {
                 poses.insert(s.clone(), r);
             }
             Err(e) => {
                 pose_err = Some(format!("pose evaluation of {s}: {e:#}"));
                 break;
+            }
+        }
+    }
+    let mut refined = BTreeMap::new();
+    if refine > 0 && pose_err.is_none() {
+        for s in &model.cfg.data.test_sequences {
+            let o = eval::refine::RefineOptions::new(refine);
+            match eval::eval_pose_sequence(&model, &data_root, s, &out.join("pose_refined"), &o) {
+                Ok(r) => {
+                    refined.insert(s.clone(), r);
+                }
+                Err(e) => {
+                    eprintln!("repro report: rotation refinement of {s}: {e:#}");
+                    refined.clear();
+                    break;
+                }
             }
         }
     }
@@ -273,6 +314,7 @@ fn evaluate_run(
             trajectory: trajectories(&poses),
         },
         poses,
+        refined,
         step: model.step,
         cfg: Some(model.cfg),
     }
@@ -307,6 +349,7 @@ fn build_report(
     out: &Path,
     baselines: bool,
     every: usize,
+    refine: usize,
     device: &str,
 ) -> Result<()> {
     let device = crate::device::parse_device(device)?;
@@ -315,7 +358,7 @@ fn build_report(
     let mut evals = Vec::new();
     for rec in records {
         eprintln!("repro report: evaluating {}", rec.run_dir.display());
-        let mut e = evaluate_run(rec, data, every, device);
+        let mut e = evaluate_run(rec, data, every, refine, device);
         // Remember where the predictions are for the depth panel.
         if let Some(c) = &mut e.cfg {
             c.run.name = rec.run_dir.join("eval").to_string_lossy().into_owned();
@@ -403,6 +446,11 @@ fn build_report(
                     .map(|p| (report::label(&e.result.variant), p.positions.clone()))
             })
             .collect();
+        preds.extend(evals.iter().filter_map(|e| {
+            e.refined
+                .get(s)
+                .map(|p| (refined_label(&e.result.variant), p.positions.clone()))
+        }));
         if let Some(cv) = cv_poses.get(s) {
             preds.push(("constant velocity".into(), cv.positions.clone()));
         }
@@ -492,7 +540,23 @@ fn build_report(
         context: context.clone(),
         cap: 50.0,
         sequences: seqs.clone(),
-        results: evals.iter().map(|e| e.result.clone()).collect(),
+        results: evals
+            .iter()
+            .map(|e| e.result.clone())
+            .chain(
+                evals
+                    .iter()
+                    .filter(|e| !e.refined.is_empty())
+                    .map(|e| VariantResult {
+                        variant: refined_label(&e.result.variant),
+                        depth: Outcome::NotApplicable,
+                        pose: Outcome::Ok(
+                            e.refined.iter().map(|(k, v)| (k.clone(), v.ate)).collect(),
+                        ),
+                        trajectory: trajectories(&e.refined),
+                    }),
+            )
+            .collect(),
         extra,
     };
     report::write_tables(out, &inputs)?;
@@ -586,7 +650,14 @@ fn build_report(
         );
         let _ = writeln!(
             md,
-            "On the embedded world the camera speed changes slowly (periods of 25 to 160 frames) and turns are rare, so inside a 5-frame snippet the motion is almost constant: after the snippet's least-squares scale, constant velocity is a very strong snippet-ATE baseline. The full-trajectory table (7-DoF aligned ATE, frame-to-frame RPE) shows where it drifts.\n"
+            "Inside a 5-frame snippet a car's motion is nearly constant, so after the snippet's least-squares scale constant velocity is a strong snippet-ATE baseline: on KITTI's real ground truth of 09 / 10 it scores 0.0323 / 0.0237 m (SfMLearner's \"Mean Odom.\" row: 0.032 on 09), and the embedded world drives those trajectories. The full-trajectory table (7-DoF aligned ATE, frame-to-frame RPE) shows where it drifts.\n"
+        );
+    }
+    if refine > 0 {
+        let _ = writeln!(md, "\n## Rotation refinement\n");
+        let _ = writeln!(
+            md,
+            "Rows \"+ rotation refinement\" score the same networks with each frame-to-frame rotation refined at test time by {refine} iterations of direct photometric alignment (SSIM + L1, auto-masked, half resolution) of the next frame onto the current one through the depth network's depth; the translation stays the pose network's (`repro eval pose --refine {refine}`, docs/METHOD.md). It is a test-time optimisation on top of the trained networks, not part of the paper's method: the rows without it are the networks alone.\n"
         );
     }
     if !plot_files.is_empty() {

@@ -301,7 +301,7 @@ pub fn tables_markdown(inp: &TableInputs) -> String {
         "## Table 1. Depth estimation, ablation (capped at {cap})\n"
     );
     md.push_str(DEPTH_HEADER);
-    for r in &ordered {
+    for r in ordered.iter().filter(|r| r.depth != Outcome::NotApplicable) {
         let _ = writeln!(
             md,
             "| {} | {cap} | {} |",

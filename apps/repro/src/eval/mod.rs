@@ -4,6 +4,7 @@
 //! Also the two trivial baselines of the demo report: per-row-mean depth and constant-velocity pose.
 
 pub mod eigen;
+pub mod refine;
 pub mod seq;
 
 use std::collections::BTreeMap;
@@ -445,11 +446,15 @@ pub fn window_start(s0: usize, j: usize, lw: usize, n: usize) -> usize {
 /// the motion of pair `j` (frame j -> j+1) inside a snippet starting at `s0` comes from the window that
 /// starts at `min(s0 + floor((j - s0) / (L-1)) (L-1), n - L)`, so a snippet is chained from consecutive
 /// `L`-frame windows (one window when `L = 5`). The full trajectory uses the same rule with `s0 = 0`.
+///
+/// With `refine.iterations > 0`, every window's motions are refined photometrically on the depth
+/// network's depth before they are chained ([`refine`]).
 pub fn eval_pose_sequence(
     model: &Model,
     data: &Path,
     name: &str,
     out: &Path,
+    refine: &refine::RefineOptions,
 ) -> Result<PoseResult> {
     let (h, w) = model.size();
     let seq = SequenceFiles::open(data, name, &model.cfg.data.camera)?;
@@ -460,7 +465,10 @@ pub fn eval_pose_sequence(
     }
     let lw = model.cfg.data.snippet_length.clamp(2, SNIPPET_LENGTH);
     let starts: Vec<usize> = (0..=n - lw).collect();
-    let windows = model.window_motions(&frames, &starts, lw)?;
+    let mut windows = model.window_motions(&frames, &starts, lw)?;
+    if refine.iterations > 0 {
+        windows = refined_windows(model, &seq, data, &frames, windows, lw, refine)?;
+    }
     let pair = |s0: usize, j: usize| -> Matrix4<f64> {
         let ws = window_start(s0, j, lw, n);
         windows[ws][j - ws]
@@ -473,6 +481,82 @@ pub fn eval_pose_sequence(
         .collect();
     let pair_motion: Vec<Matrix4<f64>> = (0..n - 1).map(|j| pair(0, j)).collect();
     score_pose(&seq, &snippets, &integrate(&pair_motion), out)
+}
+
+/// `windows` (motions of the `lw`-frame windows starting at 0, 1, ...) with refined rotations: each
+/// pair `(j, j+1)` is refined once, from the first window that holds it, and its rotation replaces
+/// the rotation of that pair in every window (each window keeps its own translation).
+fn refined_windows(
+    model: &Model,
+    seq: &SequenceFiles,
+    data: &Path,
+    frames: &Tensor,
+    windows: Vec<Vec<Matrix4<f64>>>,
+    lw: usize,
+    o: &refine::RefineOptions,
+) -> Result<Vec<Vec<Matrix4<f64>>>> {
+    let (h, w) = model.size();
+    let k = sequence_k(
+        data,
+        &seq.name,
+        &model.cfg.data.camera,
+        &seq.images[0],
+        h,
+        w,
+    )?;
+    let depth = refine::unit_depths(&model.depth(frames)?, &model.cfg.recipe, lw)?;
+    let n = frames.size()[0] as usize;
+    let pairs: Vec<(usize, Matrix4<f64>)> = (0..n - 1)
+        .map(|j| {
+            let s = j.min(n - lw);
+            (j, windows[s][j - s])
+        })
+        .collect();
+    let refined = refine::refine_pairs(frames, &depth, &k, &pairs, o, model.device)
+        .with_context(|| format!("refining the poses of sequence {}", seq.name))?;
+    Ok(windows
+        .iter()
+        .enumerate()
+        .map(|(s, ms)| {
+            ms.iter()
+                .enumerate()
+                .map(|(p, m)| {
+                    let mut out = *m;
+                    out.fixed_view_mut::<3, 3>(0, 0)
+                        .copy_from(&refined[s + p].fixed_view::<3, 3>(0, 0));
+                    out
+                })
+                .collect()
+        })
+        .collect())
+}
+
+/// The intrinsics (3, 3) of sequence `name`'s `camera` (`image_N`, `P_N` of its `calib.txt`) for
+/// frames resized from `first_image`'s size to `height x width`.
+pub fn sequence_k(
+    data: &Path,
+    name: &str,
+    camera: &str,
+    first_image: &Path,
+    height: usize,
+    width: usize,
+) -> Result<Tensor> {
+    let cam: usize = camera
+        .strip_prefix("image_")
+        .and_then(|n| n.parse().ok())
+        .filter(|&n: &usize| n < 4)
+        .with_context(|| format!("data.camera {camera:?} is not image_0 .. image_3"))?;
+    let calib_path = data.join("sequences").join(name).join("calib.txt");
+    let calib = crate::kitti::calib::OdometryCalib::read(&calib_path)?;
+    let native = calib
+        .intrinsics(cam)
+        .with_context(|| format!("{}", calib_path.display()))?;
+    let (w0, h0) = image::image_dimensions(first_image)
+        .with_context(|| format!("reading the size of {}", first_image.display()))?;
+    let k = native
+        .resized(w0 as usize, h0 as usize, width, height)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", first_image.display()))?;
+    Ok(k.to_tensor(1, Device::Cpu).view([3, 3]))
 }
 
 /// The mean ground-truth frame-to-frame motion (mean 6-vector `[w, t]` of `T_{i+1<-i}`) of the
@@ -591,6 +675,17 @@ pub struct EvalPoseArgs {
     /// Output folder (default RUN/eval).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Refine the rotation of every motion of the pose network by N iterations of direct
+    /// photometric alignment on the depth network's depth, at half resolution (0 = the network's
+    /// own poses; docs/METHOD.md "Test-time rotation refinement").
+    #[arg(long, default_value_t = 0)]
+    pub refine: usize,
+    /// Step of the refinement's first iteration, radians (cosine-decayed to 0).
+    #[arg(long, default_value_t = 2e-3)]
+    pub refine_lr: f64,
+    /// Refine at full resolution too, after the half-resolution pass (5x the cost).
+    #[arg(long)]
+    pub refine_full_res: bool,
 }
 
 /// `repro eval` subcommands.
@@ -712,7 +807,17 @@ pub fn run(cmd: &EvalCommand) -> Result<()> {
             let out = a.out.clone().unwrap_or_else(|| a.run.join("eval"));
             let mut all = BTreeMap::new();
             for s in &seqs {
-                let r = eval_pose_sequence(&model, &data, s, &out.join("pose"))?;
+                let r = eval_pose_sequence(
+                    &model,
+                    &data,
+                    s,
+                    &out.join("pose"),
+                    &refine::RefineOptions {
+                        iterations: a.refine,
+                        lr: a.refine_lr,
+                        full_resolution: a.refine_full_res,
+                    },
+                )?;
                 crate::plots::trajectory_plot(
                     &out.join("plots").join(format!("trajectory_{s}")),
                     &format!("sequence {s}: predicted (one least-squares scale) vs ground truth"),

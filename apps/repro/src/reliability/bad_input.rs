@@ -90,7 +90,7 @@ fn bad_input_table() {
     let ds = |p: &Path| p.display().to_string();
     // --- train: every config error fails in validation, before OUT is created
     let mut cases = Vec::new();
-    let train_cases: [(&'static str, &str, &str, &str, &[&'static str]); 9] = [
+    let train_cases: [(&'static str, &str, &str, &str, &[&'static str]); 11] = [
         (
             "optim.lr = nan",
             "lr",
@@ -139,6 +139,20 @@ fn bad_input_table() {
             "dropout",
             "nan",
             "model.dropout must be in [0, 1)",
+            &[],
+        ),
+        (
+            "optim.lr_decay_at = [1.5]",
+            "lr_decay_at",
+            "[1.5]",
+            "optim.lr_decay_at entries must be fractions of run.steps in (0, 1), got 1.5",
+            &[],
+        ),
+        (
+            "optim.lr_decay = 0",
+            "lr_decay",
+            "0.0",
+            "optim.lr_decay must be in (0, 1]",
             &[],
         ),
         (
@@ -465,7 +479,7 @@ fn bad_input_table() {
             }
         });
     }
-    assert_eq!(n, 27, "rows of the table (docs/RELIABILITY.md counts them)");
+    assert_eq!(n, 29, "rows of the table (docs/RELIABILITY.md counts them)");
 
     // --- the good paths these refusals must not break, and the repeated-run refusals
     let ok = run(

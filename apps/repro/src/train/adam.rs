@@ -96,6 +96,11 @@ impl Adam {
         self.step
     }
 
+    /// Sets the learning rate of the following steps (a schedule; the checkpoint keeps the base rate).
+    pub fn set_lr(&mut self, lr: f64) {
+        self.params.lr = lr;
+    }
+
     /// Sets every gradient to zero.
     pub fn zero_grad(&mut self) {
         for (_, t) in self.vars.iter_mut() {

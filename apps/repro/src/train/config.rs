@@ -258,6 +258,30 @@ pub struct OptimConfig {
     /// config for every variant (a `[method]` key would come from each variant's own config).
     #[serde(default)]
     pub backward_start_step: u64,
+    /// Step decay of both learning rates (monodepth2: x0.1 after 15 of 20 epochs): at each fraction
+    /// `f` of `run.steps` listed here, the rates are multiplied by `lr_decay`, so step `s` trains at
+    /// `lr * lr_decay^#{f : s >= round(f * steps)}`. Empty = constant rates.
+    #[serde(default)]
+    pub lr_decay_at: Vec<f64>,
+    /// Factor of each decay in `lr_decay_at` (0.1).
+    #[serde(default = "default_lr_decay")]
+    pub lr_decay: f64,
+}
+
+fn default_lr_decay() -> f64 {
+    0.1
+}
+
+impl OptimConfig {
+    /// The factor of the base learning rates at `step` of a `steps`-step run (see `lr_decay_at`).
+    pub fn lr_factor(&self, step: u64, steps: u64) -> f64 {
+        let passed = self
+            .lr_decay_at
+            .iter()
+            .filter(|&&f| step >= (f * steps as f64).round() as u64)
+            .count();
+        self.lr_decay.powi(passed as i32)
+    }
 }
 
 /// Model-based haze priors (fogvo-haze) for L_rec and L_aux.
@@ -395,7 +419,7 @@ impl TrainConfig {
         const UNIT_OPEN: Range = (|v| (0.0..1.0).contains(&v), "in [0, 1)");
         const UNIT_CLOSED: Range = (|v| (0.0..=1.0).contains(&v), "in [0, 1]");
         const UNIT_LEFT_OPEN: Range = (|v| v > 0.0 && v <= 1.0, "in (0, 1]");
-        let checks: [(&str, f64, Range); 21] = [
+        let checks: [(&str, f64, Range); 22] = [
             ("optim.lr", o.lr, POSITIVE),
             ("optim.disc_lr", o.disc_lr, POSITIVE),
             ("optim.beta1", o.beta1, UNIT_OPEN),
@@ -403,6 +427,7 @@ impl TrainConfig {
             ("optim.eps", o.eps, POSITIVE),
             ("optim.weight_decay", o.weight_decay, NON_NEGATIVE),
             ("optim.grad_clip", o.grad_clip, NON_NEGATIVE),
+            ("optim.lr_decay", o.lr_decay, UNIT_LEFT_OPEN),
             ("loss.photometric", l.photometric, NON_NEGATIVE),
             ("loss.ssim_alpha", l.ssim_alpha, UNIT_CLOSED),
             ("loss.mask_reg", l.mask_reg, NON_NEGATIVE),
@@ -422,6 +447,19 @@ impl TrainConfig {
             if !inside(v) {
                 bail!("{key} must be {range}, got {v}");
             }
+        }
+        if let Some(f) = o
+            .lr_decay_at
+            .iter()
+            .find(|f| !(f.is_finite() && **f > 0.0 && **f < 1.0))
+        {
+            bail!("optim.lr_decay_at entries must be fractions of run.steps in (0, 1), got {f}");
+        }
+        if o.lr_decay_at.windows(2).any(|w| w[0] >= w[1]) {
+            bail!(
+                "optim.lr_decay_at must be increasing, got {:?}",
+                o.lr_decay_at
+            );
         }
         self.recipe.validate(d.snippet_length)?;
         if !(1..=4).contains(&m.scales) {
@@ -542,6 +580,32 @@ mod tests {
         assert_eq!(c.optim, base.optim);
         assert_eq!(c.optim.backward_start_step, 100);
         assert_eq!((c.data.height, c.data.width), (128, 416));
+    }
+
+    #[test]
+    fn learning_rate_schedule_steps_at_the_listed_fractions() {
+        let text = std::fs::read_to_string(configs_dir().join("demo.toml")).unwrap();
+        let mut o = TrainConfig::from_toml_str(&text).unwrap().optim;
+        assert_eq!(o.lr_decay_at, vec![0.75]);
+        assert_eq!(o.lr_factor(0, 600), 1.0);
+        assert_eq!(o.lr_factor(449, 600), 1.0);
+        assert!((o.lr_factor(450, 600) - 0.1).abs() < 1e-15);
+        assert!((o.lr_factor(599, 600) - 0.1).abs() < 1e-15);
+        o.lr_decay_at = vec![0.5, 0.9];
+        o.lr_decay = 0.5;
+        assert_eq!(o.lr_factor(49, 100), 1.0);
+        assert_eq!(o.lr_factor(50, 100), 0.5);
+        assert_eq!(o.lr_factor(90, 100), 0.25);
+        o.lr_decay_at.clear();
+        assert_eq!(o.lr_factor(99, 100), 1.0);
+        // Unsorted fractions are refused.
+        let bad = text.replace("lr_decay_at = [0.75]", "lr_decay_at = [0.8, 0.5]");
+        assert_ne!(bad, text);
+        let err = format!("{:#}", TrainConfig::from_toml_str(&bad).unwrap_err());
+        assert!(
+            err.contains("optim.lr_decay_at must be increasing"),
+            "{err}"
+        );
     }
 
     #[test]

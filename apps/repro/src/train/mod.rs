@@ -116,7 +116,12 @@ impl Trainer {
             frames: batch.frames.to_device(device),
             k: batch.k.to_device(device),
         };
-        let out = train_step(
+        let factor = self.cfg.optim.lr_factor(self.step, self.cfg.run.steps);
+        self.adam_g.set_lr(self.cfg.optim.lr * factor);
+        if let Some(d) = self.adam_d.as_mut() {
+            d.set_lr(self.cfg.optim.disc_lr * factor);
+        }
+        let mut out = train_step(
             &self.cfg,
             &self.nets,
             &mut self.adam_g,
@@ -125,6 +130,9 @@ impl Trainer {
             self.step,
             &mut self.calls,
         )?;
+        out.0
+            .values
+            .insert("lr".to_string(), self.cfg.optim.lr * factor);
         self.step += 1;
         Ok(out)
     }

@@ -350,7 +350,14 @@ fn eval_of_a_few_step_checkpoint_writes_well_formed_files_and_metrics() {
     let png = fogvo_metrics::depth::read_depth_png(&pngs[0]).unwrap();
     assert_eq!((png.width(), png.height()), (64, 64));
 
-    let p = crate::eval::eval_pose_sequence(&model, &root, "01", &out.join("pose")).unwrap();
+    let p = crate::eval::eval_pose_sequence(
+        &model,
+        &root,
+        "01",
+        &out.join("pose"),
+        &crate::eval::refine::RefineOptions::new(0),
+    )
+    .unwrap();
     assert_eq!(p.ate.count, 10 - 4);
     assert!(p.ate.mean.is_finite() && p.ate.mean >= 0.0 && p.ate.std >= 0.0);
     let snippets = crate::eval::seq::list_files(&out.join("pose/01/pred_snippets"), "txt").unwrap();
