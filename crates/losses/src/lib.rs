@@ -15,6 +15,7 @@
 //! | Eq. 10 pose cycle | [`pose_cycle_loss`] | [`PoseCycleLoss`] |
 //! | Eq. 11 gradient | [`image_gradients`], [`gradient_loss`] | [`GradientLoss`] |
 //! | Eq. 12 perceptual | [`perceptual_loss`] over a [`FeatureExtractor`] | [`PerceptualLoss`] |
+//! | Vid2Depth's 3D alignment (for the comparison preset) | [`icp`], [`icp_loss`] | [`IcpLoss`] |
 //! | Eq. 13 total | [`total_loss`] | [`LossWeights`], [`LossTerms`], [`TotalLoss`] |
 //!
 //! ```
@@ -46,6 +47,7 @@ mod cycle;
 mod error;
 mod gan;
 mod gradient;
+mod icp;
 mod mask;
 mod perceptual;
 mod photometric;
@@ -60,6 +62,7 @@ pub use gan::{
     LSGAN_FAKE_LABEL, LSGAN_REAL_LABEL, LsganLoss, lsgan_discriminator_loss, lsgan_generator_loss,
 };
 pub use gradient::{GradientLoss, ImageGradients, gradient_loss, image_gradients};
+pub use icp::{IcpLoss, IcpOptions, IcpResult, icp, icp_loss};
 pub use mask::{MASK_EPS, masked_mean};
 pub use perceptual::{FeatureExtractor, PerceptualLoss, perceptual_loss};
 pub use photometric::{

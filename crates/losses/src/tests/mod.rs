@@ -6,6 +6,7 @@ mod gan;
 mod golden;
 mod gradcheck;
 mod gradient;
+mod icp;
 mod masks;
 mod perceptual;
 mod photometric;
