@@ -16,6 +16,7 @@
 //! | Eq. 11 gradient | [`image_gradients`], [`gradient_loss`] | [`GradientLoss`] |
 //! | Eq. 12 perceptual | [`perceptual_loss`] over a [`FeatureExtractor`] | [`PerceptualLoss`] |
 //! | Vid2Depth's 3D alignment (for the comparison preset) | [`icp`], [`icp_loss`] | [`IcpLoss`] |
+//! | GeoNet's forward-backward check (for the comparison preset) | [`geometric_consistency_mask`] | - |
 //! | Eq. 13 total | [`total_loss`] | [`LossWeights`], [`LossTerms`], [`TotalLoss`] |
 //!
 //! ```
@@ -43,6 +44,7 @@
 #![deny(missing_docs)]
 
 mod check;
+mod consistency;
 mod cycle;
 mod error;
 mod gan;
@@ -56,6 +58,9 @@ mod ssim;
 mod ssim_fused;
 mod total;
 
+pub use consistency::{
+    GEOMETRIC_CONSISTENCY_ALPHA, GEOMETRIC_CONSISTENCY_BETA, geometric_consistency_mask,
+};
 pub use cycle::{POSE_DIM, PoseCycleLoss, pose_cycle_loss};
 pub use error::LossError;
 pub use gan::{

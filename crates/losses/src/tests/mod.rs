@@ -1,5 +1,6 @@
 //! Unit tests of fogvo-losses: known answers, invariants (proptest), PyTorch goldens, gradient checks.
 
+mod consistency;
 mod cycle;
 mod device;
 mod gan;
