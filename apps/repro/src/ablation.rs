@@ -251,17 +251,38 @@ fn evaluate_run(
         .map(Path::to_path_buf)
         .unwrap_or_else(|| PathBuf::from(&model.cfg.data.root));
     let mut poses = BTreeMap::new();
+    let mut refined = BTreeMap::new();
     let mut pose_err = None;
+    let (own, with_refine) = (
+        eval::refine::RefineOptions::new(0),
+        eval::refine::RefineOptions::new(refine),
+    );
+    let (pose_out, refined_out) = (out.join("pose"), out.join("pose_refined"));
+    let mut variants = vec![(pose_out.as_path(), &own)];
+    if refine > 0 {
+        variants.push((refined_out.as_path(), &with_refine));
+    }
+    let mut refine_failed = false;
     for s in &model.cfg.data.test_sequences {
-        match eval::eval_pose_sequence(
-            &model,
-            &data_root,
-            s,
-            &out.join("pose"),
-            &eval::refine::RefineOptions::new(0),
-        ) {
-            Ok(r) => {
-                poses.insert(s.clone(), r);
+        let scored =
+            eval::eval_pose_sequence_variants(&model, &data_root, s, &variants).and_then(|v| {
+                let mut v = v.into_iter();
+                let own = v.next().context("no pose result")??;
+                Ok((own, v.next()))
+            });
+        match scored {
+            Ok((own, with_refine)) => {
+                poses.insert(s.clone(), own);
+                match with_refine {
+                    Some(Ok(r)) => {
+                        refined.insert(s.clone(), r);
+                    }
+                    Some(Err(e)) => {
+                        eprintln!("repro report: rotation refinement of {s}: {e:#}");
+                        refine_failed = true;
+                    }
+                    None => {}
+                }
             }
             Err(e) => {
                 pose_err = Some(format!("pose evaluation of {s}: {e:#}"));
@@ -269,21 +290,8 @@ fn evaluate_run(
             }
         }
     }
-    let mut refined = BTreeMap::new();
-    if refine > 0 && pose_err.is_none() {
-        for s in &model.cfg.data.test_sequences {
-            let o = eval::refine::RefineOptions::new(refine);
-            match eval::eval_pose_sequence(&model, &data_root, s, &out.join("pose_refined"), &o) {
-                Ok(r) => {
-                    refined.insert(s.clone(), r);
-                }
-                Err(e) => {
-                    eprintln!("repro report: rotation refinement of {s}: {e:#}");
-                    refined.clear();
-                    break;
-                }
-            }
-        }
+    if pose_err.is_some() || refine_failed {
+        refined.clear();
     }
     if let Ok(d) = &depth {
         let _ = write_atomic(

@@ -9,7 +9,7 @@
 //! with `f_bw<.>` bilinear sampling (border padding) and GeoNet's `alpha = 3` px, `beta = 0.05`. A pixel
 //! whose flow leaves the image is flagged as well (no backward flow to check it against).
 
-use tch::{Kind, Tensor};
+use tch::Tensor;
 
 use crate::check::{floating, like};
 use crate::error::LossError;
@@ -84,11 +84,11 @@ pub fn geometric_consistency_mask(
         let bw_at = flow_bw.grid_sampler(&grid, 0, 1, true);
         let diff = (flow_fw + bw_at)
             .square()
-            .sum_dim_intlist(Some(&[1i64][..]), false, Kind::Float)
+            .sum_dim_intlist(Some(&[1i64][..]), false, flow_fw.kind())
             .sqrt();
         let len = flow_fw
             .square()
-            .sum_dim_intlist(Some(&[1i64][..]), false, Kind::Float)
+            .sum_dim_intlist(Some(&[1i64][..]), false, flow_fw.kind())
             .sqrt();
         let tol = (len * beta).clamp_min(alpha);
         (diff.lt_tensor(&tol) * inside)

@@ -151,18 +151,18 @@ pub fn icp(source: &Tensor, target: &Tensor, o: &IcpOptions) -> Result<IcpResult
         .unsqueeze(0)
         .repeat([b, 1, 1]);
     let (sd, td) = (source.detach(), target.detach());
-    let mut t = eye;
-    let mut matches = None;
-    for _ in 0..o.iterations.max(1) {
-        let moved = apply(&t, &sd);
-        let (idx, dist) = nearest(&moved, &td);
+    // One iteration: match the moved source to its nearest target points, solve for the transform.
+    let iterate = |t: &Tensor| -> (Tensor, Tensor) {
+        let (idx, dist) = nearest(&apply(t, &sd), &td);
         let w = dist.le(o.max_distance).to_kind(source.kind());
         let q = td.gather(1, &idx.unsqueeze(2).expand([-1, -1, 3], false), false);
-        t = kabsch(&sd, &q, &w);
-        matches = Some(idx);
+        (kabsch(&sd, &q, &w), idx)
+    };
+    let mut t = eye;
+    for _ in 1..o.iterations.max(1) {
+        t = iterate(&t).0;
     }
-    let idx = matches
-        .unwrap_or_else(|| Tensor::zeros([b, source.size()[1]], (Kind::Int64, source.device())));
+    let (t, idx) = iterate(&t);
     let q = target.gather(1, &idx.unsqueeze(2).expand([-1, -1, 3], false), false);
     let inliers = tch::no_grad(|| {
         let moved = apply(&t, &sd);

@@ -456,6 +456,19 @@ pub fn eval_pose_sequence(
     out: &Path,
     refine: &refine::RefineOptions,
 ) -> Result<PoseResult> {
+    let mut scored = eval_pose_sequence_variants(model, data, name, &[(out, refine)])?;
+    scored.remove(0)
+}
+
+/// [`eval_pose_sequence`] for several `(out, refine)` variants of one sequence, in their order: the
+/// frames are loaded and the pose network run once for all of them. The outer error is the loading or
+/// the network's; each variant's refinement or scoring can fail on its own.
+pub fn eval_pose_sequence_variants(
+    model: &Model,
+    data: &Path,
+    name: &str,
+    variants: &[(&Path, &refine::RefineOptions)],
+) -> Result<Vec<Result<PoseResult>>> {
     let (h, w) = model.size();
     let seq = SequenceFiles::open(data, name, &model.cfg.data.camera)?;
     let (_, frames) = load_frames(&seq, h, w, 1)?;
@@ -465,22 +478,32 @@ pub fn eval_pose_sequence(
     }
     let lw = model.cfg.data.snippet_length.clamp(2, SNIPPET_LENGTH);
     let starts: Vec<usize> = (0..=n - lw).collect();
-    let mut windows = model.window_motions(&frames, &starts, lw)?;
-    if refine.iterations > 0 {
-        windows = refined_windows(model, &seq, data, &frames, windows, lw, refine)?;
-    }
-    let pair = |s0: usize, j: usize| -> Matrix4<f64> {
-        let ws = window_start(s0, j, lw, n);
-        windows[ws][j - ws]
+    let network = model.window_motions(&frames, &starts, lw)?;
+    let score = |windows: &[Vec<Matrix4<f64>>], out: &Path| -> Result<PoseResult> {
+        let pair = |s0: usize, j: usize| -> Matrix4<f64> {
+            let ws = window_start(s0, j, lw, n);
+            windows[ws][j - ws]
+        };
+        let snippets: Vec<(usize, Vec<Matrix4<f64>>)> = (0..=n - SNIPPET_LENGTH)
+            .map(|s0| {
+                let m: Vec<Matrix4<f64>> =
+                    (s0..s0 + SNIPPET_LENGTH - 1).map(|j| pair(s0, j)).collect();
+                (s0, integrate(&m))
+            })
+            .collect();
+        let pair_motion: Vec<Matrix4<f64>> = (0..n - 1).map(|j| pair(0, j)).collect();
+        score_pose(&seq, &snippets, &integrate(&pair_motion), out)
     };
-    let snippets: Vec<(usize, Vec<Matrix4<f64>>)> = (0..=n - SNIPPET_LENGTH)
-        .map(|s0| {
-            let m: Vec<Matrix4<f64>> = (s0..s0 + SNIPPET_LENGTH - 1).map(|j| pair(s0, j)).collect();
-            (s0, integrate(&m))
+    Ok(variants
+        .iter()
+        .map(|(out, o)| {
+            if o.iterations == 0 {
+                return score(&network, out);
+            }
+            let refined = refined_windows(model, &seq, data, &frames, &network, lw, o)?;
+            score(&refined, out)
         })
-        .collect();
-    let pair_motion: Vec<Matrix4<f64>> = (0..n - 1).map(|j| pair(0, j)).collect();
-    score_pose(&seq, &snippets, &integrate(&pair_motion), out)
+        .collect())
 }
 
 /// `windows` (motions of the `lw`-frame windows starting at 0, 1, ...) with refined rotations: each
@@ -491,7 +514,7 @@ fn refined_windows(
     seq: &SequenceFiles,
     data: &Path,
     frames: &Tensor,
-    windows: Vec<Vec<Matrix4<f64>>>,
+    windows: &[Vec<Matrix4<f64>>],
     lw: usize,
     o: &refine::RefineOptions,
 ) -> Result<Vec<Vec<Matrix4<f64>>>> {
@@ -531,8 +554,9 @@ fn refined_windows(
         .collect())
 }
 
-/// The intrinsics (3, 3) of sequence `name`'s `camera` (`image_N`, `P_N` of its `calib.txt`) for
-/// frames resized from `first_image`'s size to `height x width`.
+/// The intrinsics (3, 3) of sequence `name`'s `camera` (`P_N` of its `calib.txt` for `image_N`, `P2`
+/// for any other folder name, as in training) for frames resized from `first_image`'s size to
+/// `height x width`.
 pub fn sequence_k(
     data: &Path,
     name: &str,
@@ -541,11 +565,7 @@ pub fn sequence_k(
     height: usize,
     width: usize,
 ) -> Result<Tensor> {
-    let cam: usize = camera
-        .strip_prefix("image_")
-        .and_then(|n| n.parse().ok())
-        .filter(|&n: &usize| n < 4)
-        .with_context(|| format!("data.camera {camera:?} is not image_0 .. image_3"))?;
+    let cam = crate::train::data::camera(camera).0.index();
     let calib_path = data.join("sequences").join(name).join("calib.txt");
     let calib = crate::kitti::calib::OdometryCalib::read(&calib_path)?;
     let native = calib

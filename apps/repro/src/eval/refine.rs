@@ -1,4 +1,4 @@
-//! Test-time photometric refinement of the pose network's motions (direct image alignment on the
+//! Test-time photometric refinement of the pose network's rotations (direct image alignment on the
 //! learned depth, as direct VO systems do with their depth; an option of `repro eval pose` and
 //! `repro ablation`, reported as its own row, never in place of the network's).
 //!
@@ -10,13 +10,14 @@
 //! worse: the direction of travel wandered by +-7 degrees on the learned depth, while the rotation,
 //! which does not depend on depth, improved; docs/RESULTS.md section B.) `w` minimises
 //!
-//! `E(d) = mean_p V(p) min(pe(I_{i+1}<K T(d) D_i(p) K^-1 p>, I_i(p)), pe(I_{i+1}(p), I_i(p)))`
+//! `E(w) = mean_p V(p) min(pe(I_{i+1}<K T(w) D_i(p) K^-1 p>, I_i(p)), pe(I_{i+1}(p), I_i(p)))`
 //!
 //! with `pe` the SSIM + L1 error of Eq. 5 ([`photometric_error_map`], alpha 0.85), `V` the warp's
 //! valid pixels and the minimum with the unwarped error, monodepth2's auto-mask (pixels that the
-//! unmoved frame explains better give no gradient). `E` is minimised by Adam, every pair at once,
-//! for a fixed number of iterations with a cosine-decayed step, after a first pass at half
-//! resolution (coarse to fine). The depth is not changed: only the six numbers of each motion are.
+//! unmoved frame explains better give no gradient). `E` is minimised by Adam (the trainer's,
+//! `train/adam.rs`), every pair at once, for a fixed number of iterations with a cosine-decayed step, at
+//! half resolution, optionally followed by a pass at full resolution. The depth is not changed: only
+//! the three numbers of each rotation correction are.
 
 use anyhow::{Context, Result, bail};
 use nalgebra::Matrix4;
@@ -25,6 +26,7 @@ use tch::{Device, Kind, Tensor};
 use fogvo_losses::{PHOTOMETRIC_ALPHA, photometric_error_map};
 use fogvo_warp::{reconstruct, se3};
 
+use crate::train::adam::{Adam, AdamParams};
 use crate::train::recipe::{DepthUnit, RecipeConfig};
 
 /// Pairs optimised together (memory: a few hundred MB at 128x416).
@@ -33,7 +35,7 @@ const PAIR_CHUNK: usize = 48;
 /// Settings of the refinement.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RefineOptions {
-    /// Adam iterations at each of the two resolutions (0 = no refinement).
+    /// Adam iterations at each resolution (0 = no refinement).
     pub iterations: usize,
     /// Adam step size at the first iteration (radians), decayed to 0 by a cosine.
     pub lr: f64,
@@ -143,7 +145,8 @@ pub fn refine_pairs(
     Ok(out)
 }
 
-/// The corrections `w` (P, 3) of one chunk: a pass at half resolution, then one at full resolution.
+/// The corrections `w` (P, 3) of one chunk: a pass at half resolution, then (with `full_resolution`,
+/// or for images under 8 pixels, alone) one at full resolution.
 fn align(
     tgt: &Tensor,
     src: &Tensor,
@@ -187,7 +190,7 @@ fn corrected(w: &Tensor, t0: &Tensor) -> Result<Tensor> {
     Ok(Tensor::cat(&[top, t0.narrow(1, 3, 1)], 1))
 }
 
-/// `E(w)` of the module docs, summed over the chunk's pairs (each pair's `d` has its own
+/// `E(w)` of the module docs, summed over the chunk's pairs (each pair's `w` has its own
 /// gradient, so the sum optimises them independently).
 fn energy(
     tgt: &Tensor,
@@ -217,28 +220,25 @@ fn adam_level(
 ) -> Result<Tensor> {
     let identity = tch::no_grad(|| photometric_error_map(src, tgt, PHOTOMETRIC_ALPHA))
         .context("pose refinement: identity error")?;
-    let mut delta = delta.detach().set_requires_grad(true);
-    let mut m = delta.zeros_like();
-    let mut v = delta.zeros_like();
-    let (b1, b2, eps) = (0.9f64, 0.999f64, 1e-12f64);
+    let delta = delta.detach().set_requires_grad(true);
+    let params = AdamParams {
+        lr: o.lr,
+        beta1: 0.9,
+        beta2: 0.999,
+        eps: 1e-12,
+        weight_decay: 0.0,
+        grad_clip: 0.0,
+    };
+    let mut adam = Adam::new(params, vec![("w".to_string(), delta.shallow_clone())])?;
     for it in 0..o.iterations {
-        let e = energy(tgt, src, depth, k, t0, &delta, &identity)?;
-        e.backward();
-        let g = delta.grad();
-        if !g.defined() {
+        adam.zero_grad();
+        energy(tgt, src, depth, k, t0, &delta, &identity)?.backward();
+        if !delta.grad().defined() {
             bail!("pose refinement: no gradient");
         }
-        let step = (it + 1) as f64;
-        let lr =
-            o.lr * 0.5 * (1.0 + (std::f64::consts::PI * it as f64 / o.iterations as f64).cos());
-        delta = tch::no_grad(|| {
-            m = &m * b1 + &g * (1.0 - b1);
-            v = &v * b2 + g.square() * (1.0 - b2);
-            let mh = &m / (1.0 - b1.powf(step));
-            let vh = &v / (1.0 - b2.powf(step));
-            (&delta - mh / (vh.sqrt() + eps) * lr).detach()
-        })
-        .set_requires_grad(true);
+        let cosine = 0.5 * (1.0 + (std::f64::consts::PI * it as f64 / o.iterations as f64).cos());
+        adam.set_lr(o.lr * cosine);
+        adam.step();
     }
     let bad = delta.isfinite().logical_not().any().int64_value(&[]) != 0;
     if bad {

@@ -19,7 +19,7 @@ use crate::data::{Augment, CameraId, Dataset, DatasetConfig, EpochIter, Loader, 
 const QUEUE: usize = 4;
 
 /// The camera and image-folder override of a `data.camera` folder name.
-fn camera(name: &str) -> (CameraId, Option<String>) {
+pub(crate) fn camera(name: &str) -> (CameraId, Option<String>) {
     match name {
         "image_0" => (CameraId::Gray0, None),
         "image_1" => (CameraId::Gray1, None),
