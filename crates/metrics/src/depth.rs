@@ -428,7 +428,9 @@ pub fn evaluate_depth_dirs(
             std::io::Error::new(std::io::ErrorKind::NotFound, "not a directory"),
         ));
     }
-    let per_image: Vec<DepthErrors> = gts
+    // Each image in parallel; the results keep the sorted order of `gts`, so the error reported is
+    // that of the first bad file by name, whatever thread finished first.
+    let per_image: Vec<Result<DepthErrors>> = gts
         .par_iter()
         .map(|gt_path| {
             let pred_path: PathBuf = pred_dir.join(gt_path.file_name().unwrap_or_default());
@@ -452,6 +454,7 @@ pub fn evaluate_depth_dirs(
             }
             depth_errors(&gt, &pred, config, gt_path)
         })
-        .collect::<Result<_>>()?;
+        .collect();
+    let per_image = per_image.into_iter().collect::<Result<Vec<_>>>()?;
     mean_depth_errors(&per_image)
 }
