@@ -5,7 +5,8 @@
 //!   [`Decoder`] (sigmoid heads at 4 scales);
 //! - [`DepthNet`] (the baseline), [`MultiTaskDepthNet`] (depth + transmission, one shared encoder),
 //!   [`ClearImageNet`] (the haze-free image);
-//! - [`PoseNet`] (ResNet-18 on pairs + BiLSTM, poses and explainability masks);
+//! - [`PoseNet`] (ResNet-18 on pairs + BiLSTM, poses and explainability masks), optionally reading
+//!   [`cell_flow`]'s parameter-free coarse optical-flow features of each pair;
 //! - [`Discriminator`] (LSGAN, GANVO-style) and [`Vgg16Features`] (frozen, for the perceptual loss,
 //!   implementing [`fogvo_losses::FeatureExtractor`]);
 //! - [`weights`]: safetensors load/save with a missing/unexpected report.
@@ -32,6 +33,7 @@ mod discriminator;
 mod error;
 mod layers;
 mod lstm;
+mod motion;
 mod pose;
 mod resnet;
 mod vgg;
@@ -52,6 +54,10 @@ pub use discriminator::{Discriminator, DiscriminatorConfig, LEAKY_SLOPE};
 pub use error::{NetsError, Result};
 pub use layers::{BN_EPS, BN_MOMENTUM};
 pub use lstm::{BiLstm, LstmConfig};
+pub use motion::{
+    FLOW_CELLS, FLOW_CLAMP, FLOW_EPS_ABS, FLOW_EPS_REL, FLOW_FEATURES, FLOW_LEVELS, FLOW_UNIT,
+    cell_flow,
+};
 pub use pose::{
     DEFAULT_DROPOUT, DEFAULT_LSTM_HIDDEN, DEFAULT_LSTM_LAYERS, POSE_DOF, POSE_SCALE, PoseNet,
     PoseNetConfig, PoseOutput,

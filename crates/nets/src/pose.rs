@@ -6,6 +6,7 @@ use crate::decoder::{Decoder, DecoderConfig};
 use crate::error::{NetsError, Result};
 use crate::layers::{Linear, check_dims, linear};
 use crate::lstm::{BiLstm, LstmConfig};
+use crate::motion::{FLOW_FEATURES, cell_flow};
 use crate::resnet::{ENCODER_STRIDE, EncoderConfig, NUM_FEATURES, ResNetEncoder};
 use tch::{Tensor, nn};
 
@@ -45,12 +46,22 @@ pub struct PoseNetConfig {
     pub mask_decoder: DecoderConfig,
     /// Scale of the regressed poses.
     pub pose_scale: f64,
+    /// When set, the rotation part `[wx, wy, wz]` is scaled by this instead of `pose_scale` (the
+    /// translation keeps `pose_scale`): `p = [r_s w, pose_scale t]` of the regressor's `[w, t]`. With
+    /// Adam, a regressor's outputs move by about `lr * scale` per step, so a larger rotation scale
+    /// lets the rotation reach its size (about 0.01 rad on KITTI) in fewer steps. Default `None`.
+    pub rotation_scale: Option<f64>,
     /// When set, the last layer (`regressor`) starts with zero weights and the bias
     /// `p0 / pose_scale`, so every pose starts at exactly `p0` (`[wx, wy, wz, tx, ty, tz]`) for every
     /// input: no direction of motion is favoured by the random initialisation beyond `p0`. The
     /// layer's random draws are still made and discarded, so every other parameter is as without
     /// it. Default `None` (PyTorch's default initialisation, as SfMLearner and monodepth2).
     pub initial_pose: Option<[f64; POSE_DOF as usize]>,
+    /// When true, each pair's [`crate::cell_flow`] features ([`crate::FLOW_FEATURES`] coarse
+    /// Lucas-Kanade flows, parameter-free) are concatenated to the pooled encoder features before
+    /// the first fully connected layer: `f = relu(fc1([pool(enc(I_i, I_i+1)), flow(I_i, I_i+1)]))`.
+    /// Not in the paper (an option of this project, after Costante et al. 2016). Default false.
+    pub flow_features: bool,
 }
 
 impl Default for PoseNetConfig {
@@ -69,7 +80,9 @@ impl Default for PoseNetConfig {
             predict_masks: true,
             mask_decoder: DecoderConfig::default(),
             pose_scale: POSE_SCALE,
+            rotation_scale: None,
             initial_pose: None,
+            flow_features: false,
         }
     }
 }
@@ -90,9 +103,19 @@ impl PoseNetConfig {
             predict_masks: true,
             mask_decoder: DecoderConfig::tiny(),
             pose_scale: POSE_SCALE,
+            rotation_scale: None,
             initial_pose: None,
+            flow_features: false,
         }
     }
+}
+
+/// `[r, r, r, t, t, t]`: the factor on each regressed DoF (`rotation_scale` or `pose_scale`, then
+/// `pose_scale`).
+fn dof_scales(config: &PoseNetConfig) -> [f64; POSE_DOF as usize] {
+    let t = config.pose_scale;
+    let r = config.rotation_scale.unwrap_or(t);
+    [r, r, r, t, t, t]
 }
 
 /// What [`PoseNet::forward_t`] returns for a snippet of `L` frames.
@@ -153,7 +176,16 @@ impl PoseNet {
         }
         let encoder = ResNetEncoder::new(&(path / "encoder"), &config.encoder)?;
         let ch = encoder.feature_channels();
-        let fc1 = linear(&(path / "fc1"), ch[NUM_FEATURES - 1], config.feature_dim)?;
+        let flow_dim = if config.flow_features {
+            FLOW_FEATURES
+        } else {
+            0
+        };
+        let fc1 = linear(
+            &(path / "fc1"),
+            ch[NUM_FEATURES - 1] + flow_dim,
+            config.feature_dim,
+        )?;
         let fc2 = linear(&(path / "fc2"), config.feature_dim, config.feature_dim)?;
         let (recurrent, regressor_in) = if config.lstm_layers == 0 {
             (None, config.feature_dim)
@@ -172,17 +204,22 @@ impl PoseNet {
         let mut regressor = linear(&(path / "regressor"), regressor_in, POSE_DOF)?;
         if let Some(p0) = config.initial_pose {
             if !(config.pose_scale.is_finite() && config.pose_scale != 0.0)
+                || config
+                    .rotation_scale
+                    .is_some_and(|r| !(r.is_finite() && r != 0.0))
                 || p0.iter().any(|v| !v.is_finite())
             {
                 return Err(NetsError::Config {
                     field: "initial_pose",
                     reason: format!(
-                        "{p0:?} needs finite values and a finite, non-zero pose_scale (got {})",
-                        config.pose_scale
+                        "{p0:?} needs finite values and finite, non-zero pose_scale and \
+                         rotation_scale (got {}, {:?})",
+                        config.pose_scale, config.rotation_scale
                     ),
                 });
             }
-            let bias: Vec<f32> = p0.iter().map(|v| (v / config.pose_scale) as f32).collect();
+            let scales = dof_scales(config);
+            let bias: Vec<f32> = p0.iter().zip(scales).map(|(v, s)| (v / s) as f32).collect();
             let bias = Tensor::from_slice(&bias).to_device(regressor.bias.device());
             tch::no_grad(|| -> Result<()> {
                 let _zeroed = regressor.weight.f_zero_()?;
@@ -247,9 +284,16 @@ impl PoseNet {
         let pairs =
             Tensor::f_cat(&[&prev, &next], 2)?.f_reshape([b * n, 3 * FRAMES_PER_PAIR, h, w])?;
         let features = self.encoder.forward_t(&pairs, train)?;
-        let pooled = features[NUM_FEATURES - 1]
+        let mut pooled = features[NUM_FEATURES - 1]
             .f_adaptive_avg_pool2d([1, 1])?
             .f_flatten(1, -1)?;
+        if self.config.flow_features {
+            let flow = cell_flow(
+                &prev.f_reshape([b * n, 3, h, w])?,
+                &next.f_reshape([b * n, 3, h, w])?,
+            )?;
+            pooled = Tensor::f_cat(&[&pooled, &flow.f_to_kind(pooled.kind())?], 1)?;
+        }
         let f = self
             .fc1
             .forward(&pooled)?
@@ -265,7 +309,7 @@ impl PoseNet {
             let poses = self
                 .regressor
                 .forward(&f)?
-                .f_mul_scalar(self.config.pose_scale)?
+                .f_mul(&self.scales(&f)?)?
                 .f_view([b, n, POSE_DOF])?;
             let masks = self.masks(&features, b, n, with_masks)?;
             return Ok(PoseOutput {
@@ -276,7 +320,7 @@ impl PoseNet {
         };
         let initial = init_pose
             .forward(&f)?
-            .f_mul_scalar(self.config.pose_scale)?
+            .f_mul(&self.scales(&f)?)?
             .f_view([b, n, POSE_DOF])?;
         let zeros = Tensor::f_zeros([b, 1, POSE_DOF], (initial.kind(), initial.device()))?;
         let previous = Tensor::f_cat(&[&zeros, &initial.f_narrow(1, 0, n - 1)?], 1)?;
@@ -285,13 +329,21 @@ impl PoseNet {
         let poses = self
             .regressor
             .forward(&hidden)?
-            .f_mul_scalar(self.config.pose_scale)?;
+            .f_mul(&self.scales(&hidden)?)?;
         let masks = self.masks(&features, b, n, with_masks)?;
         Ok(PoseOutput {
             poses,
             initial_poses: initial,
             masks,
         })
+    }
+
+    /// The per-DoF output scales (6,) in the kind and on the device of `like`.
+    fn scales(&self, like: &Tensor) -> Result<Tensor> {
+        let s: Vec<f32> = dof_scales(&self.config).iter().map(|&v| v as f32).collect();
+        Ok(Tensor::from_slice(&s)
+            .f_to_kind(like.kind())?
+            .f_to_device(like.device())?)
     }
 
     /// The explainability masks of the pairs' encoder features, (B, n, h_s, w_s) per scale; empty

@@ -454,6 +454,79 @@ fn initial_pose_is_every_inputs_first_prediction_and_the_regressor_learns() {
     ));
 }
 
+/// `rotation_scale` scales only the rotation outputs: the same weights of a pose CNN give rotations
+/// `r / t` times those of `pose_scale` alone and the same translations; with `initial_pose` the first prediction is
+/// still exactly `p0`. With `flow_features` the first layer reads 288 more inputs, and a pair whose
+/// second frame is shifted gets other poses than the unshifted pair.
+#[test]
+fn rotation_scale_and_flow_features_change_only_what_they_say() {
+    tch::manual_seed(5);
+    let snippet = Tensor::rand([1, 3, 3, 64, 64], (Kind::Float, Device::Cpu));
+    let run = |cfg: &PoseNetConfig| {
+        tch::manual_seed(11);
+        let vs = VarStore::new(Device::Cpu);
+        let net = PoseNet::new(&vs.root(), cfg).unwrap();
+        (net.forward_t(&snippet, false).unwrap().poses, vs)
+    };
+    // A pose CNN (no LSTM): with the LSTM the initial-pose head's scaled rotations are also LSTM
+    // inputs, so the outputs change by more than the factor.
+    let cnn = PoseNetConfig {
+        lstm_layers: 0,
+        ..PoseNetConfig::tiny()
+    };
+    let (plain, _) = run(&cnn);
+    let (scaled, _) = run(&PoseNetConfig {
+        rotation_scale: Some(0.1),
+        ..cnn.clone()
+    });
+    let ratio = (scaled.narrow(2, 0, 3) / plain.narrow(2, 0, 3) - 10.0)
+        .abs()
+        .max()
+        .double_value(&[]);
+    assert!(ratio < 1e-3, "rotation ratio off by {ratio}");
+    let dt = (scaled.narrow(2, 3, 3) - plain.narrow(2, 3, 3))
+        .abs()
+        .max()
+        .double_value(&[]);
+    assert!(dt < 1e-9, "translation changed by {dt}");
+    let p0 = [0.002, -0.01, 0.0, 0.0, 0.0, -0.005];
+    let (first, _) = run(&PoseNetConfig {
+        rotation_scale: Some(0.1),
+        initial_pose: Some(p0),
+        ..PoseNetConfig::tiny()
+    });
+    let want = Tensor::from_slice(&p0.map(|v| v as f32)).view([1, 1, 6]);
+    assert!((first - want).abs().max().double_value(&[]) < 1e-9);
+
+    let flow_cfg = PoseNetConfig {
+        flow_features: true,
+        ..PoseNetConfig::tiny()
+    };
+    let (_, vs) = run(&flow_cfg);
+    let fc1 = &vs.variables()["fc1.weight"];
+    let (_, vs_plain) = run(&PoseNetConfig::tiny());
+    assert_eq!(
+        fc1.size()[1],
+        vs_plain.variables()["fc1.weight"].size()[1] + crate::FLOW_FEATURES
+    );
+    tch::manual_seed(11);
+    let vs = VarStore::new(Device::Cpu);
+    let net = PoseNet::new(&vs.root(), &flow_cfg).unwrap();
+    let shifted = Tensor::cat(
+        &[
+            snippet.narrow(1, 0, 1),
+            snippet.narrow(1, 0, 1).roll([1], [4]),
+            snippet.narrow(1, 2, 1),
+        ],
+        1,
+    );
+    let a = net.forward_t(&snippet, false).unwrap().poses;
+    let b = net.forward_t(&shifted, false).unwrap().poses;
+    assert!((a - b).abs().max().double_value(&[]) > 0.0);
+    assert!(!PoseNetConfig::default().flow_features);
+    assert!(PoseNetConfig::default().rotation_scale.is_none());
+}
+
 #[test]
 fn configs_read_from_toml_with_defaults() {
     let enc: EncoderConfig = toml::from_str("layers = 34").unwrap();
