@@ -215,7 +215,7 @@ fn sidecar(model: &Model, run: &Path, checkpoint: &Path, length: usize) -> Resul
             file: "pose.onnx",
             input: "snippet (B, L, 3, H, W), L = snippet_length consecutive frames",
             outputs: ["poses (B, L-1, 6)"],
-            net: pose_config(cfg)?,
+            net: exportable(pose_config(cfg)?)?,
             snippet_length: length,
             training_snippet_length: cfg.data.snippet_length,
             convention: "[wx, wy, wz, tx, ty, tz] per consecutive pair (frame i, frame i+1): axis-angle \
@@ -234,6 +234,18 @@ fn sidecar(model: &Model, run: &Path, checkpoint: &Path, length: usize) -> Resul
                          optical axis, x right, y down, z forward",
         },
     })
+}
+
+/// The pose net's config, if the Python mirror of scripts/export_onnx.py builds that net.
+fn exportable(net: PoseNetConfig) -> Result<PoseNetConfig> {
+    if net.flow_features || net.rotation_scale.is_some() {
+        bail!(
+            "[model] pose_flow_features = true or rotation_scale > 0: the ONNX mirror \
+             (scripts/export_onnx.py) does not build these pose-net options yet, so this run cannot \
+             be exported"
+        );
+    }
+    Ok(net)
 }
 
 /// The probe input: `(image (2, 3, H, W), snippet (B, L, 3, H, W))`, from `images` (B = 1) or

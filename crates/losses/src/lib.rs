@@ -83,9 +83,9 @@ pub use ssim::{SSIM_C1, SSIM_C2, SSIM_WINDOW, SsimLoss, ssim_dissimilarity, ssim
 pub use ssim_fused::ssim_dissimilarity_fused_cpu;
 pub use total::{
     DEFAULT_AUX_WEIGHT, DEFAULT_CYCLE_WEIGHT, DEFAULT_GAN_WEIGHT, DEFAULT_GRADIENT_WEIGHT,
-    DEFAULT_MASK_REG_WEIGHT, DEFAULT_PERCEPTUAL_WEIGHT, DEFAULT_PHOTOMETRIC_WEIGHT,
-    DEFAULT_REC_WEIGHT, DEFAULT_SMOOTHNESS_WEIGHT, LossTerm, LossTerms, LossWeights, TermValue,
-    TotalLoss, total_loss,
+    DEFAULT_ICP_WEIGHT, DEFAULT_MASK_REG_WEIGHT, DEFAULT_PERCEPTUAL_WEIGHT,
+    DEFAULT_PHOTOMETRIC_WEIGHT, DEFAULT_REC_WEIGHT, DEFAULT_SMOOTHNESS_WEIGHT,
+    DEFAULT_TEACHER_WEIGHT, LossTerm, LossTerms, LossWeights, TermValue, TotalLoss, total_loss,
 };
 
 #[cfg(test)]

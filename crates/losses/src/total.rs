@@ -27,12 +27,19 @@ pub enum LossTerm {
     Rec,
     /// Eq. 4 auxiliary transmission loss `L_aux` (multi-task depth).
     Aux,
+    /// Vid2Depth's 3D point-cloud alignment loss `L_3D` ([`crate::icp_loss`]); not a term of the
+    /// paper (the `vid2depth` comparison preset).
+    Icp,
+    /// A distillation term on the pose network's rotations, `mean |w - w*|_1 / 0.01 rad` against a
+    /// teacher's `w*` that the trainer computes (repro's photometric rotation refinement); not a term
+    /// of the paper.
+    Teacher,
 }
 
 impl LossTerm {
     /// Every term, in summation and logging order (the order `repro train` has always summed them,
     /// so a refactor of the trainer keeps its losses bit for bit).
-    pub const ALL: [LossTerm; 9] = [
+    pub const ALL: [LossTerm; 11] = [
         LossTerm::Cycle,
         LossTerm::Photometric,
         LossTerm::MaskReg,
@@ -42,10 +49,13 @@ impl LossTerm {
         LossTerm::Perceptual,
         LossTerm::Rec,
         LossTerm::Aux,
+        LossTerm::Icp,
+        LossTerm::Teacher,
     ];
 
     /// The term's log name, the same as its [`LossWeights`] field and its `[loss]` config key:
-    /// `cycle`, `photometric`, `mask_reg`, `smoothness`, `gan`, `gradient`, `perceptual`, `rec`, `aux`.
+    /// `cycle`, `photometric`, `mask_reg`, `smoothness`, `gan`, `gradient`, `perceptual`, `rec`, `aux`,
+    /// `icp`, `teacher`.
     pub fn name(self) -> &'static str {
         match self {
             LossTerm::Cycle => "cycle",
@@ -57,6 +67,8 @@ impl LossTerm {
             LossTerm::Perceptual => "perceptual",
             LossTerm::Rec => "rec",
             LossTerm::Aux => "aux",
+            LossTerm::Icp => "icp",
+            LossTerm::Teacher => "teacher",
         }
     }
 }
@@ -80,16 +92,22 @@ pub const DEFAULT_PERCEPTUAL_WEIGHT: f64 = 0.01;
 pub const DEFAULT_REC_WEIGHT: f64 = 0.005;
 /// Default `lambda_aux` of Eq. 4, for fogvo-haze's Frobenius-norm `L_aux`.
 pub const DEFAULT_AUX_WEIGHT: f64 = 0.005;
+/// Default `lambda_3D` of Vid2Depth's point-cloud loss: 0, off (it is not a term of the paper; the
+/// `vid2depth` preset sets it).
+pub const DEFAULT_ICP_WEIGHT: f64 = 0.0;
+/// Default weight of the rotation-distillation term: 0, off (not a term of the paper).
+pub const DEFAULT_TEACHER_WEIGHT: f64 = 0.0;
 
 /// The weights `lambda` of Eq. 13,
 ///
-/// `L = l_p (L_photo + l_reg L_reg) + l_s L_s + l_gan L_gan + l_cyc L_cyc + l_gra L_gra + l_per L_per (+ l_rec L_rec + l_aux L_aux)`,
+/// `L = l_p (L_photo + l_reg L_reg) + l_s L_s + l_gan L_gan + l_cyc L_cyc + l_gra L_gra + l_per L_per (+ l_rec L_rec + l_aux L_aux) (+ l_3D L_3D + l_t L_teacher)`,
 ///
 /// named as the keys of a training config's `[loss]` table. `mask_reg` is Eq. 5's `lambda_reg`,
 /// relative to `photometric`: the `mask_reg` term enters the sum with `photometric * mask_reg`.
 /// The paper gives no values; the defaults (the `DEFAULT_*_WEIGHT` constants) are this project's
 /// choice and those of its shipped configs: photometric 1, mask_reg 0.2, smoothness 1e-3, gan 0.01,
-/// cycle 0.1, gradient 0.5, perceptual 0.01, rec 0.005, aux 0.005. In TOML every field is optional
+/// cycle 0.1, gradient 0.5, perceptual 0.01, rec 0.005, aux 0.005, icp 0 (Vid2Depth's `L_3D`, off), teacher 0 (off).
+/// In TOML every field is optional
 /// (missing ones take the default) and unknown fields are an error:
 ///
 /// ```
@@ -118,6 +136,10 @@ pub struct LossWeights {
     pub rec: f64,
     /// `lambda_aux` of the Eq. 4 auxiliary transmission loss.
     pub aux: f64,
+    /// `lambda_3D` of Vid2Depth's point-cloud alignment loss (0 = not computed).
+    pub icp: f64,
+    /// Weight of the rotation-distillation term [`LossTerm::Teacher`] (0 = not computed).
+    pub teacher: f64,
 }
 
 impl Default for LossWeights {
@@ -132,6 +154,8 @@ impl Default for LossWeights {
             perceptual: DEFAULT_PERCEPTUAL_WEIGHT,
             rec: DEFAULT_REC_WEIGHT,
             aux: DEFAULT_AUX_WEIGHT,
+            icp: DEFAULT_ICP_WEIGHT,
+            teacher: DEFAULT_TEACHER_WEIGHT,
         }
     }
 }
@@ -149,6 +173,8 @@ impl LossWeights {
             LossTerm::Perceptual => self.perceptual,
             LossTerm::Rec => self.rec,
             LossTerm::Aux => self.aux,
+            LossTerm::Icp => self.icp,
+            LossTerm::Teacher => self.teacher,
         }
     }
 
@@ -169,6 +195,8 @@ impl LossWeights {
             ("perceptual", self.perceptual),
             ("rec", self.rec),
             ("aux", self.aux),
+            ("icp", self.icp),
+            ("teacher", self.teacher),
         ];
         for (name, w) in fields {
             if !(w.is_finite() && w >= 0.0) {
@@ -206,6 +234,10 @@ pub struct LossTerms {
     pub rec: Option<Tensor>,
     /// Eq. 4 `L_aux`.
     pub aux: Option<Tensor>,
+    /// Vid2Depth's `L_3D`.
+    pub icp: Option<Tensor>,
+    /// The rotation-distillation term.
+    pub teacher: Option<Tensor>,
 }
 
 impl LossTerms {
@@ -221,6 +253,8 @@ impl LossTerms {
             LossTerm::Perceptual => self.perceptual.as_ref(),
             LossTerm::Rec => self.rec.as_ref(),
             LossTerm::Aux => self.aux.as_ref(),
+            LossTerm::Icp => self.icp.as_ref(),
+            LossTerm::Teacher => self.teacher.as_ref(),
         }
     }
 }

@@ -496,3 +496,58 @@ fn errors_name_the_file() {
         "{e}"
     );
 }
+
+/// Issue 16's stereo check (the `zhan` preset's left-right warp needs it): the world's right image
+/// (`image_3`, `repro synth --right`) warped into the left camera with the true baseline
+/// (`T_right_left = [I | (-0.54 m, 0, 0)]`) and the left camera's true depth reproduces the left image,
+/// by the same margin over the unwarped right image as the temporal warp test of the world.
+#[test]
+fn stereo_warp_with_the_true_baseline_reconstructs_the_left_image() {
+    let dir = tempfile::tempdir().unwrap();
+    let wc = WorldConfig {
+        sequences: 1,
+        frames: 4,
+        size: "64x208".parse().unwrap(),
+        beta: 0.02,
+        seed: 5,
+        right: true,
+        illumination: true,
+    };
+    generate_world(&wc, dir.path(), false).unwrap();
+    let cfg = |image_dir: &str| DatasetConfig {
+        sequences: vec!["00".into()],
+        image_dir: Some(image_dir.into()),
+        snippet_len: 2,
+        ..world_cfg()
+    };
+    let left = Dataset::open(dir.path(), &cfg("image_2")).unwrap();
+    let right = Dataset::open(dir.path(), &cfg("image_3")).unwrap();
+    let b = crate::synth::STEREO_BASELINE as f32;
+    let t = Tensor::from_slice(&[
+        1.0f32, 0.0, 0.0, -b, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0,
+    ])
+    .view([1, 4, 4]);
+    for i in 0..left.len() {
+        let (l, r) = (left.get(i).unwrap(), right.get(i).unwrap());
+        let depth = l.depth.as_ref().unwrap().get(0).unsqueeze(0);
+        let depth = depth.where_self(&depth.gt(0.0), &Tensor::from(1.0e4f32));
+        let k = l.intrinsics.to_tensor(1, tch::Device::Cpu);
+        let (tgt, src) = (l.frames.get(0).unsqueeze(0), r.frames.get(0).unsqueeze(0));
+        let rec = fogvo_warp::reconstruct(&src, &depth, &t, &k).unwrap();
+        let v = rec.valid.to_kind(Kind::Float);
+        let l1 = |a: &Tensor| {
+            ((a - &tgt).abs().mean_dim(1, true, Kind::Float) * &v)
+                .sum(Kind::Float)
+                .double_value(&[])
+                / v.sum(Kind::Float).double_value(&[])
+        };
+        let (warped, unwarped) = (l1(&rec.warped), l1(&src));
+        let valid = v.mean(Kind::Float).double_value(&[]);
+        eprintln!("pair {i}: stereo warp {warped:.4}, unwarped {unwarped:.4}, valid {valid:.2}");
+        assert!(valid > 0.7, "pair {i}: valid share {valid}");
+        assert!(
+            warped < 0.025 && warped * 2.5 < unwarped,
+            "pair {i}: stereo warp error {warped}, unwarped {unwarped}"
+        );
+    }
+}

@@ -145,6 +145,22 @@ pub fn refine_pairs(
     Ok(out)
 }
 
+/// The refined motions `T(w)` (P, 4, 4) of motions `t0` (P, 4, 4) between `tgt` and `src` (P, 3, H, W)
+/// with `depth` (P, 1, H, W) of `tgt` and intrinsics `k` (P, 3, 3), all on one device: the tensor
+/// form of [`refine_pairs`] (the trainer's rotation teacher). No gradient reaches the inputs.
+pub fn refine_motions(
+    tgt: &Tensor,
+    src: &Tensor,
+    depth: &Tensor,
+    k: &Tensor,
+    t0: &Tensor,
+    o: &RefineOptions,
+) -> Result<Tensor> {
+    let (tgt, src, depth, t0) = (tgt.detach(), src.detach(), depth.detach(), t0.detach());
+    let delta = align(&tgt, &src, &depth, &k.detach(), &t0, o)?;
+    Ok(tch::no_grad(|| corrected(&delta, &t0))?)
+}
+
 /// The corrections `w` (P, 3) of one chunk: a pass at half resolution, then (with `full_resolution`,
 /// or for images under 8 pixels, alone) one at full resolution.
 fn align(

@@ -138,6 +138,10 @@ pub struct ModelConfig {
     /// the translation the net starts from relative to the depth net's initial depth.
     #[serde(default = "default_pose_scale")]
     pub pose_scale: f64,
+    /// Factor on the rotation outputs instead of `pose_scale` (0 = `pose_scale`, the default):
+    /// `fogvo_nets::PoseNetConfig::rotation_scale`, docs/METHOD.md item 16.
+    #[serde(default)]
+    pub rotation_scale: f64,
     /// The pixel grid that the coarse scales' images, intrinsics and predictions share
     /// (docs/METHOD.md item 14): `centre` (monodepth2's nearest up-sampling decoders, area-downsampled
     /// images, level intrinsics `c_s = (c + 1/2)/f - 1/2`; the default, so run folders written before
@@ -145,6 +149,10 @@ pub struct ModelConfig {
     /// images box-filtered around `u = f m`, `c_s = c/f`).
     #[serde(default)]
     pub pyramid_grid: Grid,
+    /// Whether the pose net also reads parameter-free coarse optical-flow features of each pair
+    /// (`fogvo_nets::cell_flow`, docs/METHOD.md item 16); not in the paper. Default false.
+    #[serde(default)]
+    pub pose_flow_features: bool,
 }
 
 /// `[model] pyramid_grid`: mirrors [`fogvo_warp::PyramidGrid`], and picks the decoders' up-sampling.
@@ -228,6 +236,14 @@ pub struct LossConfig {
     pub rec: f64,
     /// lambda_aux: transmission prior Eq. 4.
     pub aux: f64,
+    /// lambda_3D: Vid2Depth's point-cloud alignment loss (the `vid2depth` preset; not in the
+    /// paper). 0 (the default) = not computed.
+    #[serde(default)]
+    pub icp: f64,
+    /// Weight of the rotation-distillation term (docs/METHOD.md item 16; not in the paper): the pose
+    /// net's rotations against the trainer's photometric refinement of them. 0 (default) = off.
+    #[serde(default)]
+    pub teacher: f64,
     /// File of VGG-16 `features` weights (safetensors). Empty = random initialisation (said in the log).
     pub vgg_weights: String,
     /// torchvision `features` index whose output feeds L_per (25 = relu5_1).
@@ -340,6 +356,8 @@ impl TrainConfig {
             perceptual: l.perceptual,
             rec: l.rec,
             aux: l.aux,
+            icp: l.icp,
+            teacher: l.teacher,
         }
     }
 
@@ -419,7 +437,7 @@ impl TrainConfig {
         const UNIT_OPEN: Range = (|v| (0.0..1.0).contains(&v), "in [0, 1)");
         const UNIT_CLOSED: Range = (|v| (0.0..=1.0).contains(&v), "in [0, 1]");
         const UNIT_LEFT_OPEN: Range = (|v| v > 0.0 && v <= 1.0, "in (0, 1]");
-        let checks: [(&str, f64, Range); 22] = [
+        let checks: [(&str, f64, Range); 25] = [
             ("optim.lr", o.lr, POSITIVE),
             ("optim.disc_lr", o.disc_lr, POSITIVE),
             ("optim.beta1", o.beta1, UNIT_OPEN),
@@ -438,7 +456,10 @@ impl TrainConfig {
             ("loss.perceptual", l.perceptual, NON_NEGATIVE),
             ("loss.rec", l.rec, NON_NEGATIVE),
             ("loss.aux", l.aux, NON_NEGATIVE),
+            ("loss.icp", l.icp, NON_NEGATIVE),
+            ("loss.teacher", l.teacher, NON_NEGATIVE),
             ("model.pose_scale", m.pose_scale, POSITIVE),
+            ("model.rotation_scale", m.rotation_scale, NON_NEGATIVE),
             ("model.dropout", m.dropout, UNIT_OPEN),
             ("haze.omega", h.omega, UNIT_LEFT_OPEN),
             ("haze.guided_eps", h.guided_eps, POSITIVE),

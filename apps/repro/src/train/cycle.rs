@@ -24,19 +24,20 @@ use anyhow::{Context, Result, bail};
 use tch::{Kind, Tensor};
 
 use fogvo_losses::{
-    LossTerms, PixelLoss, SourceReduction, edge_aware_smoothness, lsgan_discriminator_loss,
-    lsgan_generator_loss, perceptual_loss, pose_cycle_loss, second_order_smoothness,
-    smoothness_scale_weight, total_loss,
+    IcpOptions, LossTerms, PixelLoss, SourceReduction, edge_aware_smoothness, icp_loss,
+    lsgan_discriminator_loss, lsgan_generator_loss, perceptual_loss, pose_cycle_loss,
+    second_order_smoothness, smoothness_scale_weight, total_loss,
 };
-use fogvo_warp::se3;
+use fogvo_warp::{backproject, se3};
 
 use super::adam::Adam;
 use super::config::TrainConfig;
-use super::extras::{disparity_diagnostics, multitask_terms, pose_diagnostics};
+use super::extras::{disparity_diagnostics, multitask_terms, pose_diagnostics, yaw_diagnostics};
 use super::half::{HalfLoss, HalfOutput, HalfScale, half_cycle};
 use super::levels::{self, Level};
 use super::model::Networks;
 use super::recipe::{BatchNormMode, SmoothnessForm, Target};
+use crate::eval::refine::{RefineOptions, refine_motions};
 
 /// A training batch: snippets `frames` (B, L, 3, H, W) RGB in [0, 1] and intrinsics `k` (B, 3, 3)
 /// in pixels of H x W.
@@ -45,6 +46,9 @@ pub struct Batch {
     pub frames: Tensor,
     /// Intrinsics.
     pub k: Tensor,
+    /// Ground-truth camera-to-world poses (B, L, 4, 4) f64 when the data has them: only for the
+    /// log's pose diagnostics (`yaw_*`), never for a loss.
+    pub gt_poses: Option<Tensor>,
 }
 
 /// fogvo-losses' feature-extractor view of fogvo-nets' VGG-16 (features at the configured layer,
@@ -192,14 +196,7 @@ fn forward_half(
     levels: &[Level],
     t_pairs: &Tensor,
 ) -> Result<HalfOutput> {
-    let transforms = arr
-        .sources
-        .iter()
-        .map(|&(src, inverse)| {
-            let t = pairs_of(t_pairs, arr.pair(src), arr.count);
-            if inverse { Ok(se3::invert(&t)?) } else { Ok(t) }
-        })
-        .collect::<Result<Vec<_>>>()?;
+    let transforms = source_transforms(arr, t_pairs)?;
     let scales = levels
         .iter()
         .map(|lv| {
@@ -226,6 +223,112 @@ fn forward_half(
         SourceReduction::Mean
     };
     half_cycle(&half_loss(cfg, reduction), &transforms, &scales)
+}
+
+/// `T_src_tgt` (B count, 4, 4) of each source view of `arr`, from the pair transforms (B, L-1, 4, 4).
+fn source_transforms(arr: &Arrangement, t_pairs: &Tensor) -> Result<Vec<Tensor>> {
+    arr.sources
+        .iter()
+        .map(|&(src, inverse)| {
+            let t = pairs_of(t_pairs, arr.pair(src), arr.count);
+            if inverse { Ok(se3::invert(&t)?) } else { Ok(t) }
+        })
+        .collect()
+}
+
+/// Points of an ICP cloud at most (Vid2Depth's clouds are whole depth maps; the brute-force
+/// matching of [`fogvo_losses::icp`] costs `N^2`, so each depth map is area-averaged by powers of two
+/// until it has at most this many pixels: 16 x 48 at 64 x 192).
+const ICP_MAX_POINTS: i64 = 1024;
+/// ICP inlier distance, relative to the target cloud's mean depth.
+const ICP_MAX_DISTANCE_REL: f64 = 0.2;
+
+/// Vid2Depth's `L_3D` (`[loss] icp`, fogvo-losses' [`icp_loss`]): at every scale `s`, each source
+/// view's cloud `Q_src` against the target's cloud moved by the estimated motion, `T_src_tgt Q_tgt`,
+/// weighted `1/2^s` as Vid2Depth, averaged over the source views and summed over scales.
+fn point_cloud_loss(
+    cfg: &TrainConfig,
+    arr: &Arrangement,
+    levels: &[Level],
+    t_pairs: &Tensor,
+) -> Result<Tensor> {
+    let grid = cfg.model.pyramid_grid.pyramid();
+    let transforms = source_transforms(arr, t_pairs)?;
+    let cloud = |depth: Tensor, k: &Tensor| -> Result<Tensor> {
+        let (h, w) = (depth.size()[2], depth.size()[3]);
+        let mut f = 1;
+        while (h / f) * (w / f) > ICP_MAX_POINTS && h / f >= 2 && w / f >= 2 {
+            f *= 2;
+        }
+        let d = if f == 1 {
+            depth
+        } else {
+            grid.downsample(&depth, h / f, w / f)?
+        };
+        let k = grid.intrinsics(k, h, w, h / f, w / f)?;
+        Ok(backproject(&d, &k.inverse())?.transpose(1, 2))
+    };
+    let mut total = Vec::with_capacity(levels.len());
+    for (s, lv) in levels.iter().enumerate() {
+        let k = lv.k(arr.count);
+        let target = cloud(lv.depth(arr.first, arr.count, &cfg.recipe)?, &k)?;
+        let options = IcpOptions {
+            max_distance: ICP_MAX_DISTANCE_REL
+                * target
+                    .select(2, 2)
+                    .mean(Kind::Float)
+                    .double_value(&[])
+                    .max(1e-6),
+            ..IcpOptions::default()
+        };
+        let mut per_source = Vec::with_capacity(arr.sources.len());
+        for (&(src, _), t) in arr.sources.iter().zip(&transforms) {
+            let source = cloud(lv.depth(src, arr.count, &cfg.recipe)?, &k)?;
+            let r = t.narrow(1, 0, 3).narrow(2, 0, 3);
+            let moved =
+                target.matmul(&r.transpose(1, 2)) + t.narrow(1, 0, 3).select(2, 3).unsqueeze(1);
+            per_source.push(icp_loss(&moved, &source, &options)?);
+        }
+        total.push(
+            Tensor::stack(&per_source, 0).mean(Kind::Float) * smoothness_scale_weight(s as u32),
+        );
+    }
+    Ok(Tensor::stack(&total, 0).sum(Kind::Float))
+}
+
+/// Iterations of the rotation teacher's refinement per training step (half resolution).
+const TEACHER_ITERATIONS: usize = 10;
+/// Rotation error (radians) that the teacher term counts as 1.
+const TEACHER_UNIT: f64 = 0.01;
+
+/// The rotation-distillation term (`[loss] teacher`): every consecutive pair's network rotation
+/// `w` against `w*`, the same motion's rotation after [`refine_motions`] (direct photometric
+/// alignment on the current depth, the test-time refinement of `repro eval pose --refine`),
+/// `mean |w - w*|_1 / TEACHER_UNIT`, and `w*` (B(L-1), 3). The teacher is a constant: only the pose
+/// net gets a gradient.
+fn rotation_teacher(
+    cfg: &TrainConfig,
+    levels: &[Level],
+    p_f: &Tensor,
+    t_pairs: &Tensor,
+) -> Result<(Tensor, Tensor)> {
+    let lv = &levels[0];
+    let n = t_pairs.size()[1];
+    let t0 = t_pairs.reshape([-1, 4, 4]);
+    let depth = lv.depth(0, n, &cfg.recipe)?;
+    let options = RefineOptions::new(TEACHER_ITERATIONS);
+    let refined = refine_motions(
+        &lv.frames(0, n),
+        &lv.frames(1, n),
+        &depth,
+        &lv.k(n),
+        &t0,
+        &options,
+    )
+    .context("rotation teacher")?;
+    let w_star = se3::rotation_to_axis_angle(&refined.narrow(1, 0, 3).narrow(2, 0, 3))?;
+    let loss = (p_f.narrow(1, 0, 3) - &w_star).abs().mean(Kind::Float) / TEACHER_UNIT;
+    Ok((loss, w_star))
 }
 
 /// What the backward half adds to the step.
@@ -477,6 +580,18 @@ pub fn generator_pass(
     terms.gan = j.gan;
     terms.perceptual = j.perceptual;
     terms.smoothness = Some(smoothness(cfg, &levels)?);
+    let mut w_star = None;
+    if cfg.loss.teacher > 0.0 {
+        let (loss, w) = rotation_teacher(cfg, &levels, &p_f, &t_pairs)?;
+        terms.teacher = Some(loss);
+        w_star = Some(w);
+    }
+    if let Some(gt) = &batch.gt_poses {
+        yaw_diagnostics(gt, &p_f, w_star.as_ref(), &mut diagnostics);
+    }
+    if cfg.loss.icp > 0.0 {
+        terms.icp = Some(point_cloud_loss(cfg, &arr, &levels, &t_pairs)?);
+    }
     let multitask = if cfg.method.multitask_depth {
         let mt = multitask_terms(cfg, nets, &flat, &depth_out, &levels)?;
         terms.rec = Some(mt.rec.shallow_clone());

@@ -100,6 +100,7 @@ impl SnippetDataset {
         Ok(Batch {
             frames: batch.frames,
             k: batch.k,
+            gt_poses: batch.poses,
         })
     }
 
@@ -137,6 +138,7 @@ impl Prefetcher {
         Ok(Batch {
             frames: batch.frames,
             k: batch.k,
+            gt_poses: batch.poses,
         })
     }
 }

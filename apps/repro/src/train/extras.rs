@@ -145,3 +145,44 @@ pub fn pose_diagnostics(half: &str, poses: &Tensor, out: &mut BTreeMap<String, f
     out.insert(format!("pose_rot_{half}"), rot);
     out.insert(format!("pose_trans_{half}"), trans);
 }
+
+/// The yaw watch (only when the data has ground-truth poses; never used by a loss): for every
+/// consecutive pair, the true yaw `atan2(R02, R22)` of `T_{i+1<-i} = P_{i+1}^-1 P_i` from the
+/// camera-to-world `gt` (B, L, 4, 4), against the network's `w_y` of `p_f` (B(L-1), 6) and, with the
+/// rotation teacher, its `w*_y` (B(L-1), 3): `yaw_gt_abs = mean |yaw|`, `yaw_err_net = mean |w_y -
+/// yaw|`, `yaw_err_teacher = mean |w*_y - yaw|` (radians). A network that predicts no rotation has
+/// `yaw_err_net = yaw_gt_abs`.
+pub fn yaw_diagnostics(
+    gt: &Tensor,
+    p_f: &Tensor,
+    teacher: Option<&Tensor>,
+    out: &mut BTreeMap<String, f64>,
+) {
+    let l = gt.size()[1];
+    let gt = gt.to_device(tch::Device::Cpu).to_kind(Kind::Double);
+    let prev = gt.narrow(1, 0, l - 1).reshape([-1, 4, 4]);
+    let next = gt.narrow(1, 1, l - 1).reshape([-1, 4, 4]);
+    let t = next.inverse().matmul(&prev);
+    let yaw = t
+        .select(1, 0)
+        .select(1, 2)
+        .atan2(&t.select(1, 2).select(1, 2));
+    let err = |w: &Tensor| {
+        (w.detach()
+            .to_device(tch::Device::Cpu)
+            .to_kind(Kind::Double)
+            .select(1, 1)
+            - &yaw)
+            .abs()
+            .mean(Kind::Double)
+            .double_value(&[])
+    };
+    out.insert(
+        "yaw_gt_abs".into(),
+        yaw.abs().mean(Kind::Double).double_value(&[]),
+    );
+    out.insert("yaw_err_net".into(), err(p_f));
+    if let Some(w) = teacher {
+        out.insert("yaw_err_teacher".into(), err(w));
+    }
+}

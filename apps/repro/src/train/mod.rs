@@ -34,7 +34,7 @@ use rundir::{JsonlLog, RunDir, write_atomic};
 /// The loss terms shown in the progress bar.
 const BAR_TERMS: [&str; 5] = ["photometric", "cycle", "gan", "rec", "d_loss"];
 /// Loss terms drawn in the training curves.
-pub const CURVE_TERMS: [&str; 12] = [
+pub const CURVE_TERMS: [&str; 14] = [
     "g_total",
     "photometric",
     "photometric_fwd",
@@ -47,6 +47,8 @@ pub const CURVE_TERMS: [&str; 12] = [
     "perceptual",
     "rec",
     "aux",
+    "icp",
+    "teacher",
 ];
 
 /// A run's networks and optimisers, stepped batch by batch.
@@ -115,6 +117,7 @@ impl Trainer {
         let batch = Batch {
             frames: batch.frames.to_device(device),
             k: batch.k.to_device(device),
+            gt_poses: batch.gt_poses.as_ref().map(|p| p.shallow_clone()),
         };
         let factor = self.cfg.optim.lr_factor(self.step, self.cfg.run.steps);
         self.adam_g.set_lr(self.cfg.optim.lr * factor);

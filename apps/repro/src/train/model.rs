@@ -142,7 +142,9 @@ pub fn pose_config(cfg: &TrainConfig) -> Result<PoseNetConfig> {
         predict_masks: cfg.method.explainability_mask,
         mask_decoder: dec,
         pose_scale: m.pose_scale,
+        rotation_scale: (m.rotation_scale > 0.0).then_some(m.rotation_scale),
         initial_pose: cfg.recipe.initial_pose()?,
+        flow_features: m.pose_flow_features,
     })
 }
 

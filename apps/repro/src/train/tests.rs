@@ -474,3 +474,36 @@ fn recipe_options_change_their_loss_and_stay_finite() {
         );
     }
 }
+
+/// The `vid2depth` preset computes Vid2Depth's L_3D; the rotation teacher, the rotation scale and the
+/// flow features train; the yaw watch reads the world's ground truth.
+#[test]
+fn vid2depth_preset_and_pose_options_take_a_finite_step() {
+    let _g = rng_lock();
+    let dir = tempfile::tempdir().unwrap();
+    let root = world(dir.path());
+    let cfg = tiny("vid2depth");
+    cfg.validate().unwrap();
+    let mut t = Trainer::new(&cfg, Device::Cpu, None).unwrap();
+    let batch = world_batch(&root, &cfg, 0);
+    let (l, _) = t.train_step(&batch).unwrap();
+    let icp = l.values["icp"];
+    assert!(icp.is_finite() && icp > 0.0, "icp {icp}");
+    assert!(!l.values.contains_key("teacher"));
+
+    let mut cfg = tiny("complete");
+    cfg.loss.teacher = 0.1;
+    cfg.model.rotation_scale = 0.1;
+    cfg.model.pose_flow_features = true;
+    cfg.validate().unwrap();
+    let mut t = Trainer::new(&cfg, Device::Cpu, None).unwrap();
+    let batch = world_batch(&root, &cfg, 0);
+    let (l, _) = t.train_step(&batch).unwrap();
+    for k in ["teacher", "yaw_gt_abs", "yaw_err_net", "yaw_err_teacher"] {
+        let v = l.values[k];
+        assert!(v.is_finite() && v >= 0.0, "{k} = {v}");
+    }
+    assert!(!l.values.contains_key("icp"));
+    // The zero-weight regressor predicts no yaw at the first step: its error is the true yaw.
+    assert!((l.values["yaw_err_net"] - l.values["yaw_gt_abs"]).abs() < 1e-6);
+}
