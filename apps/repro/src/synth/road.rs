@@ -14,6 +14,7 @@
 //! form (a quadratic in `t`), so a ground hit lies on the surface and its ray parameter is its depth.
 
 use super::geom::Vec3;
+use super::noise::ifloor;
 use super::path::{CAMERA_HEIGHT, LANE_OFFSET};
 use super::scene::{CELL_SIZE, CORRIDOR_HALF_WIDTH, Hit, ROAD_HALF_WIDTH, Surface};
 
@@ -59,6 +60,13 @@ pub struct RoadNet {
     /// `cells[c]..cells[c + 1]` index `items` (segment numbers).
     cells: Vec<u32>,
     items: Vec<u32>,
+    /// The lists of [`RoadNet::street_coords`]: per hash cell the segments of `items` that can matter
+    /// for a point in the cell (see [`RoadNet::build_street_lists`]), in the same order.
+    street_cells: Vec<u32>,
+    street_items: Vec<u32>,
+    /// Per segment its start and its vector `(ax, az, ex, ez, ex^2 + ez^2)`, as [`seg_project`]
+    /// computes them.
+    seg_geom: Vec<[f32; 5]>,
 }
 
 /// Nearest point of the centreline: segment, parameter in [0, 1] and squared distance.
@@ -134,8 +142,12 @@ impl RoadNet {
             nz: 1,
             cells: vec![0, 0],
             items: Vec::new(),
+            street_cells: vec![0, 0],
+            street_items: Vec::new(),
+            seg_geom: Vec::new(),
         };
         net.build_hash();
+        net.build_street_lists();
         net
     }
 
@@ -180,6 +192,54 @@ impl RoadNet {
         self.nz = nz;
         self.cells = cells;
         self.items = items;
+    }
+
+    /// The lists of [`RoadNet::street_coords`]. For a point of a hash cell the answer depends only on
+    /// the nearest segment (when nearer than [`CORRIDOR_HALF_WIDTH`]) and on the segments nearer than
+    /// [`ROAD_HALF_WIDTH`] (the crossing test). A segment whose distance to the cell's square exceeds
+    /// both `ROAD_HALF_WIDTH` and `min(D, CORRIDOR_HALF_WIDTH)`, `D` the smallest over the listed
+    /// segments of their largest distance to the square (at a corner), is neither for any point of the
+    /// cell, and is dropped (with a 5 cm margin for rounding). The kept segments keep their order, so
+    /// ties are broken as before.
+    fn build_street_lists(&mut self) {
+        const MARGIN: f64 = 0.05;
+        self.seg_geom = (0..self.pts.len().saturating_sub(1))
+            .map(|k| {
+                let (a, b) = (self.pts[k], self.pts[k + 1]);
+                let (ex, ez) = (b[0] - a[0], b[1] - a[1]);
+                [a[0], a[1], ex, ez, ex * ex + ez * ez]
+            })
+            .collect();
+        let ncell = (self.nx * self.nz) as usize;
+        let mut cells = Vec::with_capacity(ncell + 1);
+        let mut items = Vec::new();
+        cells.push(0);
+        let mut near: Vec<(u32, f64)> = Vec::new();
+        for c in 0..ncell {
+            let list = &self.items[self.cells[c] as usize..self.cells[c + 1] as usize];
+            let (ix, iz) = (c as i32 % self.nx, c as i32 / self.nx);
+            let x0 = f64::from(self.origin.0) + f64::from(ix) * f64::from(HASH_CELL);
+            let z0 = f64::from(self.origin.1) + f64::from(iz) * f64::from(HASH_CELL);
+            let sq = (x0, z0, x0 + f64::from(HASH_CELL), z0 + f64::from(HASH_CELL));
+            near.clear();
+            let mut d_max = f64::INFINITY;
+            for &seg in list {
+                let (a, b) = (self.pts[seg as usize], self.pts[seg as usize + 1]);
+                let a = (f64::from(a[0]), f64::from(a[1]));
+                let b = (f64::from(b[0]), f64::from(b[1]));
+                let (lo, hi) = seg_square_distances(a, b, sq);
+                d_max = d_max.min(hi);
+                near.push((seg, lo));
+            }
+            let bound = d_max
+                .min(f64::from(CORRIDOR_HALF_WIDTH))
+                .max(f64::from(ROAD_HALF_WIDTH))
+                + MARGIN;
+            items.extend(near.iter().filter(|n| n.1 <= bound).map(|n| n.0));
+            cells.push(items.len() as u32);
+        }
+        self.street_cells = cells;
+        self.street_items = items;
     }
 
     /// Bounding box of the centreline `((x0, z0), (x1, z1))`.
@@ -284,9 +344,22 @@ impl RoadNet {
         // Segments whose carriageway covers the point (for the crossing test), a few suffice.
         let mut on_road = [(0usize, 0.0f32); 8];
         let mut n_on = 0;
-        for &seg in self.cell_items(x, z) {
+        let gx = (x - self.origin.0) / HASH_CELL;
+        let gz = (z - self.origin.1) / HASH_CELL;
+        // `ifloor` is exact below 2^22; anything that far lies outside the hash anyway.
+        if !(gx.abs() < 4e6 && gz.abs() < 4e6) {
+            return None;
+        }
+        let (ix, iz) = (ifloor(gx), ifloor(gz));
+        if ix < 0 || iz < 0 || ix >= self.nx || iz >= self.nz {
+            return None;
+        }
+        let c = (iz * self.nx + ix) as usize;
+        let list = &self.street_items[self.street_cells[c] as usize..self.street_cells[c + 1] as usize];
+        for &seg in list {
             let seg = seg as usize;
-            let (s, d2) = seg_project(self.pts[seg], self.pts[seg + 1], [x, z]);
+            let [ax, az, ex, ez, l2] = self.seg_geom[seg];
+            let (s, d2) = seg_project_pre(ax, az, ex, ez, l2, x, z);
             if d2 < R2 && n_on < on_road.len() {
                 on_road[n_on] = (seg, s);
                 n_on += 1;
@@ -351,6 +424,75 @@ impl RoadNet {
 
 fn dist(a: [f32; 2], b: [f32; 2]) -> f32 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
+}
+
+/// [`seg_project`] with the segment's start `(ax, az)`, vector `(ex, ez)` and `l2 = ex^2 + ez^2` given
+/// (the same arithmetic, so the same values).
+#[inline(always)]
+fn seg_project_pre(ax: f32, az: f32, ex: f32, ez: f32, l2: f32, x: f32, z: f32) -> (f32, f32) {
+    let (px, pz) = (x - ax, z - az);
+    let s = if l2 > 0.0 {
+        ((px * ex + pz * ez) / l2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let (dx, dz) = (px - s * ex, pz - s * ez);
+    (s, dx * dx + dz * dz)
+}
+
+/// Distance from `p` to segment `ab` (f64).
+fn point_seg_distance(a: (f64, f64), b: (f64, f64), p: (f64, f64)) -> f64 {
+    let (ex, ez) = (b.0 - a.0, b.1 - a.1);
+    let (px, pz) = (p.0 - a.0, p.1 - a.1);
+    let l2 = ex * ex + ez * ez;
+    let s = if l2 > 0.0 {
+        ((px * ex + pz * ez) / l2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (px - s * ex).hypot(pz - s * ez)
+}
+
+/// The smallest and the largest distance between segment `ab` and the points of the axis-aligned
+/// square `(x0, z0, x1, z1)` (f64). The largest is at a corner (the distance to a segment is convex);
+/// the smallest is 0 where they meet (Liang-Barsky clipping), else at an end point or a corner.
+fn seg_square_distances(a: (f64, f64), b: (f64, f64), sq: (f64, f64, f64, f64)) -> (f64, f64) {
+    let (x0, z0, x1, z1) = sq;
+    let corners = [(x0, z0), (x1, z0), (x0, z1), (x1, z1)];
+    let d_max = corners
+        .iter()
+        .map(|&c| point_seg_distance(a, b, c))
+        .fold(0.0, f64::max);
+    let (dx, dz) = (b.0 - a.0, b.1 - a.1);
+    let (mut t0, mut t1) = (0.0f64, 1.0f64);
+    let mut meets = true;
+    for (p, q) in [(-dx, a.0 - x0), (dx, x1 - a.0), (-dz, a.1 - z0), (dz, z1 - a.1)] {
+        if p == 0.0 {
+            if q < 0.0 {
+                meets = false;
+            }
+        } else {
+            let r = q / p;
+            if p < 0.0 {
+                t0 = t0.max(r);
+            } else {
+                t1 = t1.min(r);
+            }
+        }
+    }
+    if meets && t0 <= t1 {
+        return (0.0, d_max);
+    }
+    let to_square = |p: (f64, f64)| {
+        let ex = (x0 - p.0).max(p.0 - x1).max(0.0);
+        let ez = (z0 - p.1).max(p.1 - z1).max(0.0);
+        ex.hypot(ez)
+    };
+    let d_min = corners
+        .iter()
+        .map(|&c| point_seg_distance(a, b, c))
+        .fold(to_square(a).min(to_square(b)), f64::min);
+    (d_min, d_max)
 }
 
 /// Projection of `p` on segment `ab`: parameter in [0, 1] and squared distance.

@@ -161,6 +161,9 @@ pub struct Scene {
     nx: i32,
     nz: i32,
     cells: Vec<Cell>,
+    /// Per cell, the Y above which a ray meets nothing in it: the smaller of the cell's object top and,
+    /// over a height field, its highest ground vertex (the traversal's one-load early-out).
+    skip_y: Vec<f32>,
     cell_items: Vec<u32>,
     ground_seed: u32,
     /// The ground of a world built along a driven path (`None`: the grid world's plane `Y = 0`); its
@@ -284,10 +287,23 @@ impl Scene {
                 (a, b, c, d)
             })
             .collect();
-        for &(a, b, c, d) in &ranges {
+        // An oriented box is listed only in the cells its rectangle (grown by a margin) overlaps, not in
+        // every cell of its axis-aligned bounds; the grid's border cells keep whatever is clamped into
+        // them.
+        let covers = |p: usize, ix: i32, iz: i32| -> bool {
+            if ix == 0 || iz == 0 || ix == nx - 1 || iz == nz - 1 {
+                return true;
+            }
+            let x0 = lo.0 + ix as f32 * CELL_SIZE;
+            let z0 = lo.1 + iz as f32 * CELL_SIZE;
+            obox_meets_square(&prims[p].shape, x0, z0)
+        };
+        for (p, &(a, b, c, d)) in ranges.iter().enumerate() {
             for iz in b..=d {
                 for ix in a..=c {
-                    counts[(iz * nx + ix) as usize + 1] += 1;
+                    if covers(p, ix, iz) {
+                        counts[(iz * nx + ix) as usize + 1] += 1;
+                    }
                 }
             }
         }
@@ -299,9 +315,11 @@ impl Scene {
         for (p, &(a, b, c, d)) in ranges.iter().enumerate() {
             for iz in b..=d {
                 for ix in a..=c {
-                    let cell = (iz * nx + ix) as usize;
-                    items[fill[cell] as usize] = p as u32;
-                    fill[cell] += 1;
+                    if covers(p, ix, iz) {
+                        let cell = (iz * nx + ix) as usize;
+                        items[fill[cell] as usize] = p as u32;
+                        fill[cell] += 1;
+                    }
                 }
             }
         }
@@ -319,9 +337,18 @@ impl Scene {
                 *top = top.min(shape_top(&shapes[p as usize]));
             }
         }
+        let skip_y = match &field {
+            Some(f) => cell_top
+                .iter()
+                .zip(&f.cell_min)
+                .map(|(&t, &g)| t.min(g))
+                .collect(),
+            None => cell_top.clone(),
+        };
         Self {
             prims,
             shapes,
+            skip_y,
             origin_x: lo.0,
             origin_z: lo.1,
             nx,
@@ -483,26 +510,39 @@ impl Scene {
             let mut tnx = (bx - o.x) * inv.x;
             let mut tnz = (bz - o.z) * inv.z;
             let down = d.y > 0.0;
+            // The last primitives tested along this ray: one spanning several cells is tested once (a
+            // repeated test cannot change the result: `t_max` only falls).
+            let mut tested = [u32::MAX; 8];
+            let mut n_tested = 0usize;
             loop {
                 let cell = (iz * self.nx + ix) as usize;
                 let t_exit = fmin(tnx, tnz);
                 let y_low = o.y + if down { t_exit } else { t_enter } * d.y;
-                let c = self.cells[cell];
-                if y_low >= c.top {
-                    for &p in &self.cell_items[c.start as usize..c.end as usize] {
-                        if let Some(t) = hit_t(&self.shapes[p as usize], o, d, inv, best_t) {
-                            best_t = t;
-                            best = Some(Surface::Object(p));
+                // `y_max <= y_low` below, so a ray above both the objects and the ground of the cell
+                // meets nothing there.
+                if y_low >= self.skip_y[cell] {
+                    let c = self.cells[cell];
+                    if y_low >= c.top {
+                        for &p in &self.cell_items[c.start as usize..c.end as usize] {
+                            if tested.contains(&p) {
+                                continue;
+                            }
+                            tested[n_tested % tested.len()] = p;
+                            n_tested += 1;
+                            if let Some(t) = hit_t(&self.shapes[p as usize], o, d, inv, best_t) {
+                                best_t = t;
+                                best = Some(Surface::Object(p));
+                            }
                         }
                     }
-                }
-                let t_hi = fmin(t_exit, best_t);
-                let y_max = o.y + if down { t_hi } else { t_enter } * d.y;
-                if y_max >= field.cell_min[cell]
-                    && let Some(t) = field.patch_hit(ix, iz, o, d, t_enter, t_hi)
-                {
-                    best_t = t;
-                    best = Some(Surface::Ground(cell as u32));
+                    let t_hi = fmin(t_exit, best_t);
+                    let y_max = o.y + if down { t_hi } else { t_enter } * d.y;
+                    if y_max >= field.cell_min[cell]
+                        && let Some(t) = field.patch_hit(ix, iz, o, d, t_enter, t_hi)
+                    {
+                        best_t = t;
+                        best = Some(Surface::Ground(cell as u32));
+                    }
                 }
                 if best.is_some() && best_t <= t_exit || t_exit >= t_end {
                     break;
@@ -593,8 +633,17 @@ impl Scene {
                         v
                     }
                 };
-                let inv = Vec3::new(1.0 / safe(d.x), 1.0 / safe(d.y), 1.0 / safe(d.z));
-                intersect(&self.shapes[p as usize], o, d, inv, FAR_DEPTH).map(|(t, n)| Hit {
+                let shape = &self.shapes[p as usize];
+                // Only boxes use the reciprocals of `d.x` and `d.z` (oriented boxes and cylinders
+                // their own, spheres none): the divisions that are needed, with the same values.
+                let inv = match shape {
+                    Shape::Cuboid { .. } => {
+                        Vec3::new(1.0 / safe(d.x), 1.0 / safe(d.y), 1.0 / safe(d.z))
+                    }
+                    Shape::OBox { .. } => Vec3::new(0.0, 1.0 / safe(d.y), 0.0),
+                    Shape::Cylinder { .. } | Shape::Sphere { .. } => Vec3::default(),
+                };
+                intersect(shape, o, d, inv, FAR_DEPTH).map(|(t, n)| Hit {
                     t,
                     surface,
                     point: o + d * t,
@@ -666,6 +715,43 @@ fn shape_top(s: &Shape) -> f32 {
         Shape::Sphere { c, r } => c.y - r,
         Shape::OBox { y_top, .. } => y_top,
     }
+}
+
+/// Whether a shape may touch the traversal cell with corner `(x0, z0)`: for an oriented box, whether
+/// its rectangle grown by 5 cm overlaps the cell's square (separating axes; the square's own axes are
+/// those of the box's axis-aligned bounds, already overlapping); `true` for every other shape.
+fn obox_meets_square(s: &Shape, x0: f32, z0: f32) -> bool {
+    const MARGIN: f32 = 0.05;
+    let Shape::OBox {
+        cx,
+        cz,
+        ax,
+        az,
+        hx,
+        hz,
+        ..
+    } = *s
+    else {
+        return true;
+    };
+    let corners = [
+        (x0 - cx, z0 - cz),
+        (x0 + CELL_SIZE - cx, z0 - cz),
+        (x0 - cx, z0 + CELL_SIZE - cz),
+        (x0 + CELL_SIZE - cx, z0 + CELL_SIZE - cz),
+    ];
+    for (ux, uz, h) in [(ax, az, hx), (-az, ax, hz)] {
+        let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+        for &(px, pz) in &corners {
+            let v = px * ux + pz * uz;
+            lo = lo.min(v);
+            hi = hi.max(v);
+        }
+        if lo > h + MARGIN || hi < -h - MARGIN {
+            return false;
+        }
+    }
+    true
 }
 
 /// X-Z footprint `(x0, z0, x1, z1)` of a shape.
