@@ -165,6 +165,8 @@ pub struct Scene {
     /// over a height field, its highest ground vertex (the traversal's one-load early-out).
     skip_y: Vec<f32>,
     cell_items: Vec<u32>,
+    /// The top Y ([`shape_top`]) of each `cell_items` entry's primitive, beside it.
+    item_top: Vec<f32>,
     ground_seed: u32,
     /// The ground of a world built along a driven path (`None`: the grid world's plane `Y = 0`); its
     /// vertex grid is this scene's traversal grid.
@@ -337,6 +339,10 @@ impl Scene {
                 *top = top.min(shape_top(&shapes[p as usize]));
             }
         }
+        let item_top = items
+            .iter()
+            .map(|&p| shape_top(&shapes[p as usize]))
+            .collect();
         let skip_y = match &field {
             Some(f) => cell_top
                 .iter()
@@ -361,6 +367,7 @@ impl Scene {
                 })
                 .collect(),
             cell_items: items,
+            item_top,
             ground_seed,
             field,
         }
@@ -514,8 +521,10 @@ impl Scene {
             // repeated test cannot change the result: `t_max` only falls).
             let mut tested = [u32::MAX; 8];
             let mut n_tested = 0usize;
+            let (nx_u, nz_u) = (self.nx as u32, self.nz as u32);
+            let mut cell = (iz * self.nx + ix) as usize;
+            let (cell_dx, cell_dz) = (step_x as isize, (step_z * self.nx) as isize);
             loop {
-                let cell = (iz * self.nx + ix) as usize;
                 let t_exit = fmin(tnx, tnz);
                 let y_low = o.y + if down { t_exit } else { t_enter } * d.y;
                 // `y_max <= y_low` below, so a ray above both the objects and the ground of the cell
@@ -523,13 +532,25 @@ impl Scene {
                 if y_low >= self.skip_y[cell] {
                     let c = self.cells[cell];
                     if y_low >= c.top {
-                        for &p in &self.cell_items[c.start as usize..c.end as usize] {
+                        let (s0, s1) = (c.start as usize, c.end as usize);
+                        for (&p, &top) in self.cell_items[s0..s1].iter().zip(&self.item_top[s0..s1])
+                        {
+                            // Above this object all through the cell: no hit of it in this cell,
+                            // and a hit elsewhere lies in a cell that lists it too (and is not
+                            // skipped there), so the object is not marked as tested.
+                            if y_low < top - ITEM_Y_MARGIN {
+                                continue;
+                            }
                             if tested.contains(&p) {
                                 continue;
                             }
                             tested[n_tested % tested.len()] = p;
                             n_tested += 1;
-                            if let Some(t) = hit_t(&self.shapes[p as usize], o, d, inv, best_t) {
+                            let shape = &self.shapes[p as usize];
+                            if line_misses_obox(shape, o, d) {
+                                continue;
+                            }
+                            if let Some(t) = hit_t(shape, o, d, inv, best_t) {
                                 best_t = t;
                                 best = Some(Surface::Object(p));
                             }
@@ -544,22 +565,22 @@ impl Scene {
                         best = Some(Surface::Ground(cell as u32));
                     }
                 }
-                if best.is_some() && best_t <= t_exit || t_exit >= t_end {
+                // `best_t <= t_end`, and `best_t == t_end` while nothing is hit, so this is
+                // "a hit within this cell, or the end reached".
+                if t_exit >= best_t {
                     break;
                 }
                 t_enter = t_exit;
-                if tnx < tnz {
-                    ix += step_x;
-                    tnx += dtx;
-                    if ix < 0 || ix >= self.nx {
-                        break;
-                    }
-                } else {
-                    iz += step_z;
-                    tnz += dtz;
-                    if iz < 0 || iz >= self.nz {
-                        break;
-                    }
+                // The next cell, without a branch (the step's direction is hard to predict): the
+                // same additions as a branching step, selected.
+                let step_along_x = tnx < tnz;
+                tnx = if step_along_x { tnx + dtx } else { tnx };
+                tnz = if step_along_x { tnz } else { tnz + dtz };
+                ix += if step_along_x { step_x } else { 0 };
+                iz += if step_along_x { 0 } else { step_z };
+                cell = cell.wrapping_add_signed(if step_along_x { cell_dx } else { cell_dz });
+                if ix as u32 >= nx_u || iz as u32 >= nz_u {
+                    break;
                 }
             }
         }
@@ -715,6 +736,33 @@ fn shape_top(s: &Shape) -> f32 {
         Shape::Sphere { c, r } => c.y - r,
         Shape::OBox { y_top, .. } => y_top,
     }
+}
+
+/// Margin (m) of the traversal's per-object height test (rounding of the ray's height is far below).
+const ITEM_Y_MARGIN: f32 = 1e-3;
+
+/// Whether the ray's line in X-Z passes an oriented box's rectangle by more than about 1 cm (then
+/// [`hit_t`] cannot hit it: its slabs do not overlap); `false` for every other shape. Separating axis:
+/// the line's normal `n = (-d_z, d_x)`, distance `|n . (c - o)|` against the rectangle's reach
+/// `h_x |n . a| + h_z |n . b|` (both scaled by `|n|`).
+#[inline(always)]
+fn line_misses_obox(s: &Shape, o: Vec3, d: Vec3) -> bool {
+    let Shape::OBox {
+        cx,
+        cz,
+        ax,
+        az,
+        hx,
+        hz,
+        ..
+    } = *s
+    else {
+        return false;
+    };
+    let (nx, nz) = (-d.z, d.x);
+    let dist = (nx * (cx - o.x) + nz * (cz - o.z)).abs();
+    let reach = hx * (nx * ax + nz * az).abs() + hz * (nz * ax - nx * az).abs();
+    dist > reach * 1.0001 + 1e-2 * (nx.abs() + nz.abs())
 }
 
 /// Whether a shape may touch the traversal cell with corner `(x0, z0)`: for an oriented box, whether
@@ -882,7 +930,7 @@ fn obox_slabs(
 
 /// Ray-shape intersection nearer than `t_max`: `(t, outward unit normal)`. The ray parameter is
 /// [`hit_t`]'s (so the traversal and the shading agree on it); the normal is derived from it.
-#[inline]
+#[inline(always)]
 fn intersect(s: &Shape, o: Vec3, d: Vec3, inv: Vec3, t_max: f32) -> Option<(f32, Vec3)> {
     let t = hit_t(s, o, d, inv, t_max)?;
     let n = match *s {
