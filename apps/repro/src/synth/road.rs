@@ -64,6 +64,9 @@ pub struct RoadNet {
     /// for a point in the cell (see [`RoadNet::build_street_lists`]), in the same order.
     street_cells: Vec<u32>,
     street_items: Vec<u32>,
+    /// Per hash cell whether a crossing can be found at any of its points (else its list holds only
+    /// the candidates for the nearest segment and the crossing test is skipped).
+    street_cross: Vec<bool>,
     /// Per segment its start and its vector `(ax, az, ex, ez, ex^2 + ez^2)`, as [`seg_project`]
     /// computes them.
     seg_geom: Vec<[f32; 5]>,
@@ -144,6 +147,7 @@ impl RoadNet {
             items: Vec::new(),
             street_cells: vec![0, 0],
             street_items: Vec::new(),
+            street_cross: vec![false],
             seg_geom: Vec::new(),
         };
         net.build_hash();
@@ -200,7 +204,11 @@ impl RoadNet {
     /// both `ROAD_HALF_WIDTH` and `min(D, CORRIDOR_HALF_WIDTH)`, `D` the smallest over the listed
     /// segments of their largest distance to the square (at a corner), is neither for any point of the
     /// cell, and is dropped (with a 5 cm margin for rounding). The kept segments keep their order, so
-    /// ties are broken as before.
+    /// ties are broken as before. Where no pair of a nearest candidate and a carriageway segment can
+    /// meet the crossing condition anywhere in the cell (their arc lengths over the cell differ by at
+    /// most [`CROSS_ARC`] less 0.5 m, or their directions are parallel within [`CROSS_COS`] plus
+    /// 0.001), `crossing` is false at every point of the cell: the cell lists only the nearest
+    /// candidates and is marked so.
     fn build_street_lists(&mut self) {
         const MARGIN: f64 = 0.05;
         self.seg_geom = (0..self.pts.len().saturating_sub(1))
@@ -214,7 +222,8 @@ impl RoadNet {
         let mut cells = Vec::with_capacity(ncell + 1);
         let mut items = Vec::new();
         cells.push(0);
-        let mut near: Vec<(u32, f64)> = Vec::new();
+        let mut near: Vec<(u32, f64, f64, f64)> = Vec::new();
+        let mut cross = Vec::with_capacity(ncell);
         for c in 0..ncell {
             let list = &self.items[self.cells[c] as usize..self.cells[c + 1] as usize];
             let (ix, iz) = (c as i32 % self.nx, c as i32 / self.nx);
@@ -229,17 +238,53 @@ impl RoadNet {
                 let b = (f64::from(b[0]), f64::from(b[1]));
                 let (lo, hi) = seg_square_distances(a, b, sq);
                 d_max = d_max.min(hi);
-                near.push((seg, lo));
+                // The arc lengths of the projections of the square's points on the segment.
+                let (ex, ez) = (b.0 - a.0, b.1 - a.1);
+                let l2 = ex * ex + ez * ez;
+                let (mut s0, mut s1) = (1.0f64, 0.0f64);
+                for c in [(sq.0, sq.1), (sq.2, sq.1), (sq.0, sq.3), (sq.2, sq.3)] {
+                    let s = if l2 > 0.0 {
+                        (((c.0 - a.0) * ex + (c.1 - a.1) * ez) / l2).clamp(0.0, 1.0)
+                    } else {
+                        0.0
+                    };
+                    s0 = s0.min(s);
+                    s1 = s1.max(s);
+                }
+                let (arc0, len) = (
+                    f64::from(self.arc[seg as usize]),
+                    f64::from(self.arc[seg as usize + 1] - self.arc[seg as usize]),
+                );
+                near.push((seg, lo, arc0 + s0 * len, arc0 + s1 * len));
             }
-            let bound = d_max
-                .min(f64::from(CORRIDOR_HALF_WIDTH))
-                .max(f64::from(ROAD_HALF_WIDTH))
-                + MARGIN;
+            let nearest_bound = d_max.min(f64::from(CORRIDOR_HALF_WIDTH)) + MARGIN;
+            let road_bound = f64::from(ROAD_HALF_WIDTH) + MARGIN;
+            let dir = |seg: u32| {
+                let (a, b) = (self.pts[seg as usize], self.pts[seg as usize + 1]);
+                let (ex, ez) = (f64::from(b[0] - a[0]), f64::from(b[1] - a[1]));
+                let n = ex.hypot(ez).max(1e-9);
+                (ex / n, ez / n)
+            };
+            let can_cross = near.iter().filter(|n| n.1 <= nearest_bound).any(|n| {
+                near.iter().filter(|m| m.1 <= road_bound).any(|m| {
+                    let arc_gap = (m.3 - n.2).max(n.3 - m.2);
+                    let (dn, dm) = (dir(n.0), dir(m.0));
+                    let cos = (dn.0 * dm.0 + dn.1 * dm.1).abs();
+                    arc_gap > f64::from(CROSS_ARC) - 0.5 && cos < f64::from(CROSS_COS) + 1e-3
+                })
+            });
+            let bound = if can_cross {
+                nearest_bound.max(road_bound)
+            } else {
+                nearest_bound
+            };
             items.extend(near.iter().filter(|n| n.1 <= bound).map(|n| n.0));
             cells.push(items.len() as u32);
+            cross.push(can_cross);
         }
         self.street_cells = cells;
         self.street_items = items;
+        self.street_cross = cross;
     }
 
     /// Bounding box of the centreline `((x0, z0), (x1, z1))`.
@@ -355,12 +400,14 @@ impl RoadNet {
             return None;
         }
         let c = (iz * self.nx + ix) as usize;
-        let list = &self.street_items[self.street_cells[c] as usize..self.street_cells[c + 1] as usize];
+        let list =
+            &self.street_items[self.street_cells[c] as usize..self.street_cells[c + 1] as usize];
+        let can_cross = self.street_cross[c];
         for &seg in list {
             let seg = seg as usize;
             let [ax, az, ex, ez, l2] = self.seg_geom[seg];
             let (s, d2) = seg_project_pre(ax, az, ex, ez, l2, x, z);
-            if d2 < R2 && n_on < on_road.len() {
+            if can_cross && d2 < R2 && n_on < on_road.len() {
                 on_road[n_on] = (seg, s);
                 n_on += 1;
             }
@@ -466,7 +513,12 @@ fn seg_square_distances(a: (f64, f64), b: (f64, f64), sq: (f64, f64, f64, f64)) 
     let (dx, dz) = (b.0 - a.0, b.1 - a.1);
     let (mut t0, mut t1) = (0.0f64, 1.0f64);
     let mut meets = true;
-    for (p, q) in [(-dx, a.0 - x0), (dx, x1 - a.0), (-dz, a.1 - z0), (dz, z1 - a.1)] {
+    for (p, q) in [
+        (-dx, a.0 - x0),
+        (dx, x1 - a.0),
+        (-dz, a.1 - z0),
+        (dz, z1 - a.1),
+    ] {
         if p == 0.0 {
             if q < 0.0 {
                 meets = false;
