@@ -19,7 +19,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::noise::value2;
+use super::noise::Value2Row;
 
 /// AR(1) coefficient of the log gain per frame.
 pub const KITTI_GAIN_RHO: f64 = 0.98;
@@ -127,13 +127,15 @@ impl SequenceIllumination {
                 let g = self.gain(k);
                 let inv = 1.0 / KITTI_LOCAL_CELL_PX;
                 let shift = k as f32 * KITTI_LOCAL_DRIFT;
-                let field: Vec<f32> = (0..h)
-                    .flat_map(|y| (0..w).map(move |x| (x, y)))
-                    .map(|(x, y)| {
-                        let n = value2(x as f32 * inv + shift, y as f32 * inv, self.noise_seed);
+                // Row by row (`value2` with each lattice cell's hashes computed once).
+                let mut field: Vec<f32> = Vec::with_capacity(w * h);
+                for y in 0..h {
+                    let mut row = Value2Row::new(y as f32 * inv, self.noise_seed);
+                    field.extend((0..w).map(|x| {
+                        let n = row.at(x as f32 * inv + shift);
                         g * (1.0 + KITTI_LOCAL_AMPLITUDE * (2.0 * n - 1.0))
-                    })
-                    .collect();
+                    }));
+                }
                 let mut out = clear;
                 for c in 0..3 {
                     for (v, &f) in out.channel_mut(c).iter_mut().zip(&field) {

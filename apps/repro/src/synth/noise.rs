@@ -71,6 +71,52 @@ pub fn value2(x: f32, y: f32, seed: u32) -> f32 {
     ab + (cd - ab) * ty
 }
 
+/// [`value2`] along one row `y` of points visited left to right: the four lattice hashes are computed
+/// once per lattice cell instead of once per point (the same arithmetic, so the same values).
+pub struct Value2Row {
+    iy: i32,
+    ty: f32,
+    seed: u32,
+    /// The lattice column of `h`, `None` before the first point.
+    ix: Option<i32>,
+    h: [f32; 4],
+}
+
+impl Value2Row {
+    /// The row `y` of the noise with seed `seed`.
+    pub fn new(y: f32, seed: u32) -> Self {
+        let iy = ifloor(y);
+        Self {
+            iy,
+            ty: smooth(y - iy as f32),
+            seed,
+            ix: None,
+            h: [0.0; 4],
+        }
+    }
+
+    /// `value2(x, y, seed)`.
+    #[inline(always)]
+    pub fn at(&mut self, x: f32) -> f32 {
+        let ix = ifloor(x);
+        if self.ix != Some(ix) {
+            let (iy, seed) = (self.iy, self.seed);
+            self.h = [
+                hash2(ix, iy, seed),
+                hash2(ix + 1, iy, seed),
+                hash2(ix, iy + 1, seed),
+                hash2(ix + 1, iy + 1, seed),
+            ];
+            self.ix = Some(ix);
+        }
+        let tx = smooth(x - ix as f32);
+        let [a, b, c, d] = self.h;
+        let ab = a + (b - a) * tx;
+        let cd = c + (d - c) * tx;
+        ab + (cd - ab) * self.ty
+    }
+}
+
 /// 3-D value noise in [0, 1) with unit lattice spacing.
 #[inline(always)]
 pub fn value3(x: f32, y: f32, z: f32, seed: u32) -> f32 {
@@ -100,6 +146,21 @@ pub fn fbm2(x: f32, y: f32, seed: u32) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn value2_row_matches_value2_bit_for_bit() {
+        for (y, seed) in [(0.3f32, 7u32), (-2.75, 11), (5.0, 0xdead_beef), (0.0104, 3)] {
+            let mut row = Value2Row::new(y, seed);
+            for k in 0..2000 {
+                let x = k as f32 * (1.0 / 96.0) + 0.004 * 37.0 - 3.0;
+                assert_eq!(
+                    row.at(x).to_bits(),
+                    value2(x, y, seed).to_bits(),
+                    "x {x} y {y}"
+                );
+            }
+        }
+    }
 
     #[test]
     fn noise_is_in_unit_range_and_deterministic() {
