@@ -16,6 +16,7 @@
 //! | Eq. 11 gradient | [`image_gradients`], [`gradient_loss`] | [`GradientLoss`] |
 //! | Eq. 12 perceptual | [`perceptual_loss`] over a [`FeatureExtractor`] | [`PerceptualLoss`] |
 //! | Vid2Depth's 3D alignment (for the comparison preset) | [`icp`], [`icp_loss`] | [`IcpLoss`] |
+//! | Zhan et al.'s deep feature reconstruction (for the comparison preset) | [`feature_reconstruction_loss`] | [`FeatureReconstructionLoss`] |
 //! | GeoNet's forward-backward check (for the comparison preset) | [`geometric_consistency_mask`] | - |
 //! | Eq. 13 total | [`total_loss`] | [`LossWeights`], [`LossTerms`], [`TotalLoss`] |
 //!
@@ -47,6 +48,7 @@ mod check;
 mod consistency;
 mod cycle;
 mod error;
+mod feature;
 mod gan;
 mod gradient;
 mod icp;
@@ -63,6 +65,7 @@ pub use consistency::{
 };
 pub use cycle::{POSE_DIM, PoseCycleLoss, pose_cycle_loss};
 pub use error::LossError;
+pub use feature::{FeatureReconstructionLoss, feature_reconstruction_loss};
 pub use gan::{
     LSGAN_FAKE_LABEL, LSGAN_REAL_LABEL, LsganLoss, lsgan_discriminator_loss, lsgan_generator_loss,
 };
@@ -82,10 +85,11 @@ pub use smoothness::{
 pub use ssim::{SSIM_C1, SSIM_C2, SSIM_WINDOW, SsimLoss, ssim_dissimilarity, ssim_loss, ssim_map};
 pub use ssim_fused::ssim_dissimilarity_fused_cpu;
 pub use total::{
-    DEFAULT_AUX_WEIGHT, DEFAULT_CYCLE_WEIGHT, DEFAULT_GAN_WEIGHT, DEFAULT_GRADIENT_WEIGHT,
-    DEFAULT_ICP_WEIGHT, DEFAULT_MASK_REG_WEIGHT, DEFAULT_PERCEPTUAL_WEIGHT,
-    DEFAULT_PHOTOMETRIC_WEIGHT, DEFAULT_REC_WEIGHT, DEFAULT_SMOOTHNESS_WEIGHT,
-    DEFAULT_TEACHER_WEIGHT, LossTerm, LossTerms, LossWeights, TermValue, TotalLoss, total_loss,
+    DEFAULT_AUX_WEIGHT, DEFAULT_CYCLE_WEIGHT, DEFAULT_FEATURE_WEIGHT, DEFAULT_GAN_WEIGHT,
+    DEFAULT_GRADIENT_WEIGHT, DEFAULT_ICP_WEIGHT, DEFAULT_MASK_REG_WEIGHT,
+    DEFAULT_PERCEPTUAL_WEIGHT, DEFAULT_PHOTOMETRIC_WEIGHT, DEFAULT_REC_WEIGHT,
+    DEFAULT_SMOOTHNESS_WEIGHT, DEFAULT_STEREO_WEIGHT, DEFAULT_TEACHER_WEIGHT, LossTerm, LossTerms,
+    LossWeights, TermValue, TotalLoss, total_loss,
 };
 
 #[cfg(test)]

@@ -34,12 +34,19 @@ pub enum LossTerm {
     /// teacher's `w*` that the trainer computes (repro's photometric rotation refinement); not a term
     /// of the paper.
     Teacher,
+    /// Zhan et al.'s spatial (left-right) photometric reconstruction of each frame from its stereo
+    /// partner with the known baseline (the trainer's pixel loss of Eq. 5 on that pair); not a term of
+    /// the paper (the `zhan` comparison preset).
+    Stereo,
+    /// Zhan et al.'s deep feature reconstruction ([`crate::feature_reconstruction_loss`]); not a term
+    /// of the paper (the `zhan` comparison preset).
+    Feature,
 }
 
 impl LossTerm {
     /// Every term, in summation and logging order (the order `repro train` has always summed them,
     /// so a refactor of the trainer keeps its losses bit for bit).
-    pub const ALL: [LossTerm; 11] = [
+    pub const ALL: [LossTerm; 13] = [
         LossTerm::Cycle,
         LossTerm::Photometric,
         LossTerm::MaskReg,
@@ -51,11 +58,13 @@ impl LossTerm {
         LossTerm::Aux,
         LossTerm::Icp,
         LossTerm::Teacher,
+        LossTerm::Stereo,
+        LossTerm::Feature,
     ];
 
     /// The term's log name, the same as its [`LossWeights`] field and its `[loss]` config key:
     /// `cycle`, `photometric`, `mask_reg`, `smoothness`, `gan`, `gradient`, `perceptual`, `rec`, `aux`,
-    /// `icp`, `teacher`.
+    /// `icp`, `teacher`, `stereo`, `feature`.
     pub fn name(self) -> &'static str {
         match self {
             LossTerm::Cycle => "cycle",
@@ -69,6 +78,8 @@ impl LossTerm {
             LossTerm::Aux => "aux",
             LossTerm::Icp => "icp",
             LossTerm::Teacher => "teacher",
+            LossTerm::Stereo => "stereo",
+            LossTerm::Feature => "feature",
         }
     }
 }
@@ -97,16 +108,21 @@ pub const DEFAULT_AUX_WEIGHT: f64 = 0.005;
 pub const DEFAULT_ICP_WEIGHT: f64 = 0.0;
 /// Default weight of the rotation-distillation term: 0, off (not a term of the paper).
 pub const DEFAULT_TEACHER_WEIGHT: f64 = 0.0;
+/// Default weight of Zhan et al.'s stereo photometric term: 0, off (the `zhan` preset sets it).
+pub const DEFAULT_STEREO_WEIGHT: f64 = 0.0;
+/// Default weight of Zhan et al.'s feature reconstruction term: 0, off (the `zhan` preset sets it).
+pub const DEFAULT_FEATURE_WEIGHT: f64 = 0.0;
 
 /// The weights `lambda` of Eq. 13,
 ///
-/// `L = l_p (L_photo + l_reg L_reg) + l_s L_s + l_gan L_gan + l_cyc L_cyc + l_gra L_gra + l_per L_per (+ l_rec L_rec + l_aux L_aux) (+ l_3D L_3D + l_t L_teacher)`,
+/// `L = l_p (L_photo + l_reg L_reg) + l_s L_s + l_gan L_gan + l_cyc L_cyc + l_gra L_gra + l_per L_per (+ l_rec L_rec + l_aux L_aux) (+ l_3D L_3D + l_t L_teacher + l_st L_stereo + l_ft L_feature)`,
 ///
 /// named as the keys of a training config's `[loss]` table. `mask_reg` is Eq. 5's `lambda_reg`,
 /// relative to `photometric`: the `mask_reg` term enters the sum with `photometric * mask_reg`.
 /// The paper gives no values; the defaults (the `DEFAULT_*_WEIGHT` constants) are this project's
 /// choice and those of its shipped configs: photometric 1, mask_reg 0.2, smoothness 1e-3, gan 0.01,
-/// cycle 0.1, gradient 0.5, perceptual 0.01, rec 0.005, aux 0.005, icp 0 (Vid2Depth's `L_3D`, off), teacher 0 (off).
+/// cycle 0.1, gradient 0.5, perceptual 0.01, rec 0.005, aux 0.005, icp 0 (Vid2Depth's `L_3D`, off), teacher 0 (off),
+/// stereo 0 and feature 0 (Zhan et al.'s terms, off).
 /// In TOML every field is optional
 /// (missing ones take the default) and unknown fields are an error:
 ///
@@ -140,6 +156,10 @@ pub struct LossWeights {
     pub icp: f64,
     /// Weight of the rotation-distillation term [`LossTerm::Teacher`] (0 = not computed).
     pub teacher: f64,
+    /// Weight of the stereo photometric term [`LossTerm::Stereo`] (0 = not computed).
+    pub stereo: f64,
+    /// Weight of the feature reconstruction term [`LossTerm::Feature`] (0 = not computed).
+    pub feature: f64,
 }
 
 impl Default for LossWeights {
@@ -156,6 +176,8 @@ impl Default for LossWeights {
             aux: DEFAULT_AUX_WEIGHT,
             icp: DEFAULT_ICP_WEIGHT,
             teacher: DEFAULT_TEACHER_WEIGHT,
+            stereo: DEFAULT_STEREO_WEIGHT,
+            feature: DEFAULT_FEATURE_WEIGHT,
         }
     }
 }
@@ -175,6 +197,8 @@ impl LossWeights {
             LossTerm::Aux => self.aux,
             LossTerm::Icp => self.icp,
             LossTerm::Teacher => self.teacher,
+            LossTerm::Stereo => self.stereo,
+            LossTerm::Feature => self.feature,
         }
     }
 
@@ -197,6 +221,8 @@ impl LossWeights {
             ("aux", self.aux),
             ("icp", self.icp),
             ("teacher", self.teacher),
+            ("stereo", self.stereo),
+            ("feature", self.feature),
         ];
         for (name, w) in fields {
             if !(w.is_finite() && w >= 0.0) {
@@ -238,6 +264,10 @@ pub struct LossTerms {
     pub icp: Option<Tensor>,
     /// The rotation-distillation term.
     pub teacher: Option<Tensor>,
+    /// Zhan et al.'s stereo photometric term.
+    pub stereo: Option<Tensor>,
+    /// Zhan et al.'s feature reconstruction term.
+    pub feature: Option<Tensor>,
 }
 
 impl LossTerms {
@@ -255,6 +285,8 @@ impl LossTerms {
             LossTerm::Aux => self.aux.as_ref(),
             LossTerm::Icp => self.icp.as_ref(),
             LossTerm::Teacher => self.teacher.as_ref(),
+            LossTerm::Stereo => self.stereo.as_ref(),
+            LossTerm::Feature => self.feature.as_ref(),
         }
     }
 }

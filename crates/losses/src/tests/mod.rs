@@ -3,6 +3,7 @@
 mod consistency;
 mod cycle;
 mod device;
+mod feature;
 mod gan;
 mod golden;
 mod gradcheck;
