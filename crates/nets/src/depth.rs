@@ -85,8 +85,19 @@ impl DepthNet {
 
     /// Disparities at scales 0..3 of `images` (B, 3, H, W), H and W multiples of 32.
     pub fn forward_t(&self, images: &Tensor, train: bool) -> Result<Vec<Tensor>> {
+        Ok(self.forward_with_features_t(images, train)?.0)
+    }
+
+    /// [`Self::forward_t`] and the encoder's five feature maps it decoded (the first one at H/2;
+    /// one encoder pass: Zhan et al.'s feature reconstruction warps them).
+    pub fn forward_with_features_t(
+        &self,
+        images: &Tensor,
+        train: bool,
+    ) -> Result<(Vec<Tensor>, Vec<Tensor>)> {
         let features = self.encoder.forward_t(images, train)?;
-        self.decoder.forward(&features)
+        let disparities = self.decoder.forward(&features)?;
+        Ok((disparities, features))
     }
 
     /// The encoder.
@@ -130,11 +141,21 @@ impl MultiTaskDepthNet {
 
     /// Disparities and transmissions at scales 0..3 of `images` (B, 3, H, W) in [0, 1].
     pub fn forward_t(&self, images: &Tensor, train: bool) -> Result<MultiTaskOutput> {
+        Ok(self.forward_with_features_t(images, train)?.0)
+    }
+
+    /// [`Self::forward_t`] and the shared encoder's five feature maps (the first one at H/2).
+    pub fn forward_with_features_t(
+        &self,
+        images: &Tensor,
+        train: bool,
+    ) -> Result<(MultiTaskOutput, Vec<Tensor>)> {
         let features = self.encoder.forward_t(images, train)?;
-        Ok(MultiTaskOutput {
+        let out = MultiTaskOutput {
             disparities: self.depth_decoder.forward(&features)?,
             transmissions: self.transmission_decoder.forward(&features)?,
-        })
+        };
+        Ok((out, features))
     }
 
     /// Only the disparities (test time: the transmission decoder is skipped).
