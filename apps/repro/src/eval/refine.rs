@@ -158,7 +158,7 @@ pub fn refine_motions(
 ) -> Result<Tensor> {
     let (tgt, src, depth, t0) = (tgt.detach(), src.detach(), depth.detach(), t0.detach());
     let delta = align(&tgt, &src, &depth, &k.detach(), &t0, o)?;
-    Ok(tch::no_grad(|| corrected(&delta, &t0))?)
+    tch::no_grad(|| corrected(&delta, &t0))
 }
 
 /// The corrections `w` (P, 3) of one chunk: a pass at half resolution, then (with `full_resolution`,
