@@ -4,8 +4,8 @@
 //! the five ablation variants in the paper's row order; a variant that failed is shown as failed.
 //! Tables 2 and 4 print the complete method measured here beside the rows the paper reports for
 //! SfMLearner, Vid2Depth, GeoNet and Zhan et al., which are quoted from the paper and were not run here,
-//! and the comparison presets trained here ([`COMPARISON_ROWS`]: SfMLearner, Monodepth2 and Vid2Depth
-//! as configurations of the same trainer), marked "measured here".
+//! and the comparison presets trained here ([`COMPARISON_ROWS`]: SfMLearner, Monodepth2, Vid2Depth
+//! and Zhan et al. as configurations of the same trainer), marked "measured here".
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -203,10 +203,11 @@ pub const QUOTED: &str = "quoted from the paper, not run here";
 
 /// The comparison presets, configurations of the same trainer measured here (`configs/<name>.toml`):
 /// (config name, label). Their rows go in Tables 2 and 4, marked as measured, next to the quoted ones.
-pub const COMPARISON_ROWS: [(&str, &str); 3] = [
+pub const COMPARISON_ROWS: [(&str, &str); 4] = [
     ("sfmlearner", "SfMLearner [16]"),
     ("monodepth2", "Monodepth2 (Godard et al., ICCV 2019)"),
     ("vid2depth", "Vid2Depth [30]"),
+    ("zhan", "Zhan et al. [13]"),
 ];
 
 fn comparison_label(variant: &str) -> Option<&'static str> {

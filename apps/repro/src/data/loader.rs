@@ -38,6 +38,10 @@ pub struct Batch {
     pub indices: Vec<usize>,
     /// Whether each snippet was flipped.
     pub flipped: Vec<bool>,
+    /// Right images (B, L, 3, H, W) of a stereo dataset.
+    pub right_frames: Option<Tensor>,
+    /// Stereo baselines (B,) metres `f32` of a stereo dataset.
+    pub baselines: Option<Tensor>,
 }
 
 /// Loader settings.
@@ -194,6 +198,8 @@ fn make_batch(
     let mut poses = Vec::new();
     let mut depth = Vec::new();
     let mut flipped = Vec::new();
+    let mut right = Vec::new();
+    let mut baselines = Vec::new();
     for (p, &i) in order.iter().enumerate().take(end).skip(start) {
         let s = ds.get_augmented(i, mix(mix(cfg.seed, epoch), p as u64))?;
         frames.push(s.frames);
@@ -208,6 +214,10 @@ fn make_batch(
         }
         if let Some(d) = s.depth {
             depth.push(d);
+        }
+        if let (Some(r), Some(b)) = (s.right_frames, s.baseline) {
+            right.push(r);
+            baselines.push(b as f32);
         }
     }
     let n = frames.len();
@@ -227,6 +237,8 @@ fn make_batch(
         depth: (depth.len() == n).then(|| Tensor::stack(&depth, 0)),
         indices: order[start..end].to_vec(),
         flipped,
+        right_frames: (right.len() == n).then(|| Tensor::stack(&right, 0)),
+        baselines: (baselines.len() == n).then(|| Tensor::from_slice(&baselines)),
     })
 }
 

@@ -19,6 +19,14 @@
 //!   every pose `T = [R | t]` becomes `S T S` (rotation about y and z negated, about x kept; `t_x`
 //!   negated), which is what GT poses in a [`Snippet`] get; a pose network trained on flipped snippets
 //!   learns exactly these mirrored motions.
+//! * Stereo ([`DatasetConfig::stereo`]): each frame's right image from `image_3` (the same name, the
+//!   same resize and the left camera's intrinsics) and the rig's baseline from `calib.txt`,
+//!   `b = (P2[0,3] - P3[0,3]) / P3[0,0]` metres (the right camera at `+b` along the left camera's x).
+//!   A flipped stereo snippet mirrors both images and swaps them (monodepth's rule): the mirror of the
+//!   right image is the left view of the mirrored rig, whose right camera is again at `+b`. Its GT poses
+//!   stay the mirrored left camera's (`S P S`; the rigid rig's relative rotations are the same, the
+//!   relative translations differ by `(R - I) b`, they feed only the log's diagnostics); its GT depth
+//!   (the left camera's, which is now the right view) is dropped.
 //! * [`Loader`]: batches `(B, L, 3, H, W)` plus `K (B, 3, 3)` made by worker threads through a bounded
 //!   queue, delivered in a deterministic order for a seed (epoch `e` is a ChaCha8 permutation seeded by
 //!   `(seed, e)`; augmentation of position `p` is seeded by `(seed, e, p)`), whatever the worker count.
@@ -169,6 +177,8 @@ pub struct DatasetConfig {
     pub cache: bool,
     /// Also load `sequences/XX/depth/*.png` (KITTI 16-bit) when present.
     pub load_depth: bool,
+    /// Also load each frame's right image (`image_3`, see the module docs) and the baseline.
+    pub stereo: bool,
 }
 
 impl Default for DatasetConfig {
@@ -187,6 +197,7 @@ impl Default for DatasetConfig {
             seed: 0,
             cache: true,
             load_depth: false,
+            stereo: false,
         }
     }
 }
@@ -209,6 +220,8 @@ struct Sequence {
     images: Vec<PathBuf>,
     depth: Option<Vec<PathBuf>>,
     poses: Option<Vec<[f64; 12]>>,
+    /// The right images (`image_3`) and the stereo baseline in metres, with `stereo`.
+    right: Option<(Vec<PathBuf>, f64)>,
     /// Intrinsics at the training size.
     k: Intrinsics,
     /// Native image size (width, height).
@@ -234,6 +247,11 @@ pub struct Snippet {
     pub frame_indices: Vec<usize>,
     /// Whether the snippet was flipped horizontally.
     pub flipped: bool,
+    /// The right images (L, 3, H, W) with [`DatasetConfig::stereo`] (swapped with the left ones when
+    /// flipped, see the module docs; a flipped stereo snippet has no `depth`).
+    pub right_frames: Option<Tensor>,
+    /// The stereo baseline in metres (right camera at `+b` along x), with `stereo`.
+    pub baseline: Option<f64>,
 }
 
 /// A decoded, resized frame: planar RGB u8, `3 x H x W`.
@@ -247,7 +265,8 @@ pub struct Dataset {
     seqs: Vec<Sequence>,
     /// (sequence, first frame) of each snippet.
     snippets: Vec<(usize, usize)>,
-    cache: Mutex<HashMap<(usize, usize), Frame>>,
+    /// Decoded frames by (sequence, frame, right image).
+    cache: Mutex<HashMap<(usize, usize, bool), Frame>>,
 }
 
 /// The 12 numbers of a 4x4 pose's top 3 rows.
@@ -371,6 +390,11 @@ impl Dataset {
                     .map(|id| depth_dir.join(format!("{id}.png")))
                     .collect()
             });
+            let right = if cfg.stereo {
+                Some(stereo_images(&dir, &ids, &calib, &calib_path)?)
+            } else {
+                None
+            };
             let si = seqs.len();
             let mut first = 0;
             while first + span <= images.len() {
@@ -383,6 +407,7 @@ impl Dataset {
                 images,
                 depth,
                 poses,
+                right,
                 k,
                 native,
             });
@@ -435,15 +460,24 @@ impl Dataset {
         ))
     }
 
-    /// Decoded, resized frame `f` of sequence `s` (planar u8), from the cache when enabled.
-    fn frame(&self, s: usize, f: usize) -> Result<Frame> {
+    /// Decoded, resized frame `f` of sequence `s` (planar u8; its right image with `right`), from the
+    /// cache when enabled.
+    fn frame(&self, s: usize, f: usize, right: bool) -> Result<Frame> {
         if self.cfg.cache {
-            if let Some(fr) = self.cache.lock().ok().and_then(|c| c.get(&(s, f)).cloned()) {
+            if let Some(fr) = self
+                .cache
+                .lock()
+                .ok()
+                .and_then(|c| c.get(&(s, f, right)).cloned())
+            {
                 return Ok(fr);
             }
         }
         let seq = &self.seqs[s];
-        let path = &seq.images[f];
+        let path = match (&seq.right, right) {
+            (Some((r, _)), true) => &r[f],
+            _ => &seq.images[f],
+        };
         let img = open_frame(path)?;
         if (img.width(), img.height()) != seq.native {
             return Err(DataError::ImageSize {
@@ -477,7 +511,7 @@ impl Dataset {
         let fr = Arc::new(planar);
         if self.cfg.cache {
             if let Ok(mut c) = self.cache.lock() {
-                c.insert((s, f), fr.clone());
+                c.insert((s, f, right), fr.clone());
             }
         }
         Ok(fr)
@@ -539,23 +573,38 @@ impl Dataset {
         let idx: Vec<usize> = (0..l).map(|j| first + j * self.cfg.stride).collect();
         let (flip, jitter) = aug.unwrap_or((false, None));
         let n = w * h;
-        let mut data = vec![0.0f32; l * 3 * n];
-        for (j, &f) in idx.iter().enumerate() {
-            let fr = self.frame(s, f)?;
-            let out = &mut data[j * 3 * n..(j + 1) * 3 * n];
-            for (o, &b) in out.iter_mut().zip(fr.iter()) {
-                *o = f32::from(b) * (1.0 / 255.0);
+        // One camera's frames of the snippet, jittered and flipped as configured.
+        let images = |right: bool| -> Result<Tensor> {
+            let mut data = vec![0.0f32; l * 3 * n];
+            for (j, &f) in idx.iter().enumerate() {
+                let fr = self.frame(s, f, right)?;
+                let out = &mut data[j * 3 * n..(j + 1) * 3 * n];
+                for (o, &b) in out.iter_mut().zip(fr.iter()) {
+                    *o = f32::from(b) * (1.0 / 255.0);
+                }
+                if let Some(jt) = &jitter {
+                    jt.apply(out, n);
+                }
+                if flip {
+                    augment::flip_planar(out, w, h, 3);
+                }
             }
-            if let Some(jt) = &jitter {
-                jt.apply(out, n);
-            }
+            Ok(Tensor::from_slice(&data)
+                .view([l as i64, 3, h as i64, w as i64])
+                .to_kind(Kind::Float))
+        };
+        let mut frames = images(false)?;
+        let mut right_frames = None;
+        if seq.right.is_some() {
+            let r = images(true)?;
+            // Mirrored, the right image is the left view of the mirrored rig (module docs).
             if flip {
-                augment::flip_planar(out, w, h, 3);
+                right_frames = Some(frames);
+                frames = r;
+            } else {
+                right_frames = Some(r);
             }
         }
-        let frames = Tensor::from_slice(&data)
-            .view([l as i64, 3, h as i64, w as i64])
-            .to_kind(Kind::Float);
         let mut depth_data = Vec::new();
         let mut any_depth = false;
         for &f in &idx {
@@ -567,6 +616,8 @@ impl Dataset {
                 any_depth = true;
             }
         }
+        // The GT depth is the left camera's: after a stereo flip it belongs to the new right view.
+        let any_depth = any_depth && !(flip && seq.right.is_some());
         let depth = any_depth
             .then(|| Tensor::from_slice(&depth_data).view([l as i64, 1, h as i64, w as i64]));
         let poses = seq.poses.as_ref().map(|p| {
@@ -583,6 +634,8 @@ impl Dataset {
             sequence: seq.name.clone(),
             frame_indices: idx,
             flipped: flip,
+            right_frames,
+            baseline: seq.right.as_ref().map(|(_, b)| *b),
         })
     }
 
@@ -593,6 +646,46 @@ impl Dataset {
             .find(|s| s.name == name)
             .map(|s| s.dir.as_path())
     }
+}
+
+/// The right images of a sequence (`image_3/<id>.png` for each left frame id, each checked) and the
+/// rig's baseline `(P2[0,3] - P3[0,3]) / P3[0,0]` from its `calib.txt` (positive: right of the left).
+fn stereo_images(
+    dir: &Path,
+    ids: &[String],
+    calib: &OdometryCalib,
+    calib_path: &Path,
+) -> Result<(Vec<PathBuf>, f64)> {
+    let right_dir = dir.join("image_3");
+    if !right_dir.is_dir() {
+        return Err(DataError::MissingDir {
+            path: right_dir,
+            what: "right camera's image folder ([data] stereo = true)",
+        });
+    }
+    let images: Vec<PathBuf> = ids
+        .iter()
+        .map(|id| right_dir.join(format!("{id}.png")))
+        .collect();
+    if let Some(missing) = images.iter().find(|p| !p.is_file()) {
+        return Err(DataError::MissingFrame {
+            path: missing.clone(),
+        });
+    }
+    let projection = |cam: usize| {
+        calib
+            .projection(cam)
+            .map_err(|e| DataError::Reader(e.context(format!("{}", calib_path.display()))))
+    };
+    let (p2, p3) = (projection(2)?, projection(3)?);
+    let baseline = (p2[(0, 3)] - p3[(0, 3)]) / p3[(0, 0)];
+    if !(baseline.is_finite() && baseline > 0.0) {
+        return Err(DataError::Config(format!(
+            "{}: stereo baseline (P2[0,3] - P3[0,3]) / P3[0,0] = {baseline}, expected > 0",
+            calib_path.display()
+        )));
+    }
+    Ok((images, baseline))
 }
 
 /// Opens one frame file: [`DataError::MissingFrame`] if it is absent, [`DataError::Image`] if it does not decode.

@@ -551,3 +551,147 @@ fn stereo_warp_with_the_true_baseline_reconstructs_the_left_image() {
         );
     }
 }
+
+/// A tiny stereo world (`repro synth --right`): 1 sequence x 4 frames at 64x208.
+fn stereo_world() -> tempfile::TempDir {
+    let dir = tempfile::tempdir().unwrap();
+    let wc = WorldConfig {
+        sequences: 1,
+        frames: 4,
+        size: "64x208".parse().unwrap(),
+        beta: 0.02,
+        seed: 5,
+        right: true,
+        illumination: true,
+    };
+    generate_world(&wc, dir.path(), false).unwrap();
+    dir
+}
+
+fn stereo_cfg() -> DatasetConfig {
+    DatasetConfig {
+        sequences: vec!["00".into()],
+        snippet_len: 2,
+        stereo: true,
+        ..world_cfg()
+    }
+}
+
+/// Mean L1 over the valid pixels of frame 0 of `src` warped into frame 0 of `tgt` with `tgt`'s
+/// depth `depth` (L, 1, H, W) and `T_src_tgt = [I | (tx, 0, 0)]`.
+fn stereo_warp_error(tgt: &Tensor, src: &Tensor, depth: &Tensor, k: &Intrinsics, tx: f32) -> f64 {
+    let t = Tensor::from_slice(&[
+        1.0f32, 0.0, 0.0, tx, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0,
+    ])
+    .view([1, 4, 4]);
+    let depth = depth.get(0).unsqueeze(0);
+    let depth = depth.where_self(&depth.gt(0.0), &Tensor::from(1.0e4f32));
+    let k = k.to_tensor(1, tch::Device::Cpu);
+    let (tgt, src) = (tgt.get(0).unsqueeze(0), src.get(0).unsqueeze(0));
+    let rec = fogvo_warp::reconstruct(&src, &depth, &t, &k).unwrap();
+    let v = rec.valid.to_kind(Kind::Float);
+    ((&rec.warped - &tgt).abs().mean_dim(1, true, Kind::Float) * &v)
+        .sum(Kind::Float)
+        .double_value(&[])
+        / v.sum(Kind::Float).double_value(&[])
+}
+
+/// `stereo = true` reads image_3 beside the left frames with the calib's baseline; a flipped stereo
+/// snippet is the mirrored right image as the left view and the mirrored left as the right, and the
+/// stereo warp with the same `+b` baseline still reconstructs it.
+#[test]
+fn stereo_snippets_carry_the_right_images_and_flips_swap_them() {
+    let dir = stereo_world();
+    let ds = Dataset::open(dir.path(), &stereo_cfg()).unwrap();
+    let plain = ds.get(0).unwrap();
+    let b = plain.baseline.unwrap();
+    assert!(
+        (b - crate::synth::STEREO_BASELINE).abs() < 1e-9,
+        "baseline {b}"
+    );
+    let right = plain.right_frames.as_ref().unwrap();
+    assert_eq!(right.size(), plain.frames.size());
+    // The right image is image_3's frame, read as a left camera folder would be.
+    let image3 = Dataset::open(
+        dir.path(),
+        &DatasetConfig {
+            image_dir: Some("image_3".into()),
+            stereo: false,
+            ..stereo_cfg()
+        },
+    )
+    .unwrap();
+    assert_eq!(max_abs_diff(right, &image3.get(0).unwrap().frames), 0.0);
+    let depth = plain.depth.as_ref().unwrap();
+    let err = |tx: f32| stereo_warp_error(&plain.frames, right, depth, &plain.intrinsics, tx);
+    let (true_b, no_b) = (err(-b as f32), err(0.0));
+    eprintln!("stereo warp: {true_b:.4} at the baseline, {no_b:.4} at 0");
+    assert!(
+        true_b * 2.5 < no_b,
+        "stereo error {true_b} vs {no_b} at b = 0"
+    );
+
+    let flipping = Dataset::open(
+        dir.path(),
+        &DatasetConfig {
+            augment: Some(Augment {
+                flip_prob: 1.0,
+                jitter_prob: 0.0,
+                ..Augment::default()
+            }),
+            ..stereo_cfg()
+        },
+    )
+    .unwrap();
+    let f = flipping.get_augmented(0, 7).unwrap();
+    assert!(f.flipped);
+    let flip = |t: &Tensor| t.flip([3]);
+    assert_eq!(max_abs_diff(&f.frames, &flip(right)), 0.0);
+    assert_eq!(
+        max_abs_diff(f.right_frames.as_ref().unwrap(), &flip(&plain.frames)),
+        0.0
+    );
+    // The depth of a flipped stereo snippet would be the new right view's: it is dropped.
+    assert!(f.depth.is_none());
+    // The new right view (the mirrored left camera) has the mirrored left depth, and the new left
+    // view is at -b from it: warping the new left into the new right checks the swapped geometry.
+    let right_depth = flip(depth);
+    let f_right = f.right_frames.as_ref().unwrap();
+    let err = |tx: f32| stereo_warp_error(f_right, &f.frames, &right_depth, &f.intrinsics, tx);
+    let (true_b, no_b, wrong_side) = (err(b as f32), err(0.0), err(-b as f32));
+    eprintln!("flipped stereo warp: {true_b:.4} at +b, {no_b:.4} at 0, {wrong_side:.4} at -b");
+    assert!(
+        true_b * 2.5 < no_b && true_b * 2.5 < wrong_side,
+        "flipped: stereo error {true_b} vs {no_b} at b = 0, {wrong_side} at -b"
+    );
+}
+
+/// `stereo = true` without the right images names the folder, or the first missing file.
+#[test]
+fn stereo_without_image_3_is_an_error_naming_it() {
+    let dir = world();
+    let err = Dataset::open(
+        dir.path(),
+        &DatasetConfig {
+            stereo: true,
+            ..world_cfg()
+        },
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        err.contains("image_3") && err.contains("no such folder") && err.contains("stereo"),
+        "{err}"
+    );
+    let dir = stereo_world();
+    let gone = dir.path().join("sequences/00/image_3/000002.png");
+    assert!(gone.is_file(), "{}", gone.display());
+    std::fs::remove_file(&gone).unwrap();
+    let err = Dataset::open(dir.path(), &stereo_cfg())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("image_3/000002.png") && err.contains("missing frame"),
+        "{err}"
+    );
+}

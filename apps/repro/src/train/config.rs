@@ -99,6 +99,10 @@ pub struct DataConfig {
     pub augment: bool,
     /// Keep decoded, resized frames in memory.
     pub cache: bool,
+    /// Also load each frame's right image (`image_3`) and the rig's baseline from `calib.txt`
+    /// (`[loss] stereo` needs it; a flipped stereo snippet swaps the mirrored images). Default false.
+    #[serde(default)]
+    pub stereo: bool,
 }
 
 /// Network sizes (fogvo-nets configs are built from these).
@@ -244,10 +248,29 @@ pub struct LossConfig {
     /// net's rotations against the trainer's photometric refinement of them. 0 (default) = off.
     #[serde(default)]
     pub teacher: f64,
+    /// Weight of Zhan et al.'s spatial (left-right) photometric reconstruction of every frame from
+    /// its right image with the known baseline, at every scale (the `zhan` preset; needs
+    /// `[data] stereo = true` and the metric `[recipe] depth_unit = "bounded"`). 0 (default) = off.
+    #[serde(default)]
+    pub stereo: f64,
+    /// Metres per unit of the bounded depth in the stereo warp: the baseline enters as
+    /// `b / stereo_unit` (monodepth2's stereo scale factor 5.4, the default; with 1 the bounded depth is
+    /// metres and its initial 0.2 m puts the stereo disparity outside the image).
+    #[serde(default = "default_stereo_unit")]
+    pub stereo_unit: f64,
+    /// Weight of Zhan et al.'s deep feature reconstruction: L1 between each target's depth-encoder
+    /// feature map (H/2) and the source's, warped with the same depth and motion, for the temporal
+    /// and (with `stereo`) the stereo pairs. 0 (default) = off.
+    #[serde(default)]
+    pub feature: f64,
     /// File of VGG-16 `features` weights (safetensors). Empty = random initialisation (said in the log).
     pub vgg_weights: String,
     /// torchvision `features` index whose output feeds L_per (25 = relu5_1).
     pub vgg_layer: usize,
+}
+
+fn default_stereo_unit() -> f64 {
+    5.4
 }
 
 /// Adam settings (generator and discriminator have separate optimisers).
@@ -358,6 +381,8 @@ impl TrainConfig {
             aux: l.aux,
             icp: l.icp,
             teacher: l.teacher,
+            stereo: l.stereo,
+            feature: l.feature,
         }
     }
 
@@ -437,7 +462,7 @@ impl TrainConfig {
         const UNIT_OPEN: Range = (|v| (0.0..1.0).contains(&v), "in [0, 1)");
         const UNIT_CLOSED: Range = (|v| (0.0..=1.0).contains(&v), "in [0, 1]");
         const UNIT_LEFT_OPEN: Range = (|v| v > 0.0 && v <= 1.0, "in (0, 1]");
-        let checks: [(&str, f64, Range); 25] = [
+        let checks: [(&str, f64, Range); 28] = [
             ("optim.lr", o.lr, POSITIVE),
             ("optim.disc_lr", o.disc_lr, POSITIVE),
             ("optim.beta1", o.beta1, UNIT_OPEN),
@@ -458,6 +483,9 @@ impl TrainConfig {
             ("loss.aux", l.aux, NON_NEGATIVE),
             ("loss.icp", l.icp, NON_NEGATIVE),
             ("loss.teacher", l.teacher, NON_NEGATIVE),
+            ("loss.stereo", l.stereo, NON_NEGATIVE),
+            ("loss.stereo_unit", l.stereo_unit, POSITIVE),
+            ("loss.feature", l.feature, NON_NEGATIVE),
             ("model.pose_scale", m.pose_scale, POSITIVE),
             ("model.rotation_scale", m.rotation_scale, NON_NEGATIVE),
             ("model.dropout", m.dropout, UNIT_OPEN),
@@ -483,6 +511,24 @@ impl TrainConfig {
             );
         }
         self.recipe.validate(d.snippet_length)?;
+        if l.feature > 0.0 && (m.scales < 2 || self.recipe.full_resolution_scales) {
+            bail!(
+                "loss.feature warps the depth encoder's H/2 feature map with scale 1's depth: it needs model.scales >= 2 and recipe.full_resolution_scales = false"
+            );
+        }
+        if l.stereo > 0.0 && !d.stereo {
+            bail!(
+                "loss.stereo = {} needs the right images: set data.stereo = true (or loss.stereo = 0)",
+                l.stereo
+            );
+        }
+        if l.stereo > 0.0 && self.recipe.depth_unit != super::recipe::DepthUnit::Bounded {
+            bail!(
+                "loss.stereo = {} needs metric depth for the baseline: set recipe.depth_unit = \"bounded\", got {:?}",
+                l.stereo,
+                self.recipe.depth_unit
+            );
+        }
         if !(1..=4).contains(&m.scales) {
             bail!("model.scales must be in 1..=4, got {}", m.scales);
         }
@@ -665,6 +711,31 @@ mod tests {
             err.contains("recipe.target") && err.contains("got 2"),
             "{err}"
         );
+        let mut bad = cfg.clone();
+        bad.loss.stereo = -0.5;
+        let err = format!("{:#}", bad.validate().unwrap_err());
+        assert!(err.contains("loss.stereo") && err.contains("-0.5"), "{err}");
+        let mut bad = cfg.clone();
+        bad.loss.feature = f64::NAN;
+        let err = format!("{:#}", bad.validate().unwrap_err());
+        assert!(err.contains("loss.feature"), "{err}");
+        let mut bad = cfg.clone();
+        bad.loss.stereo = 1.0;
+        bad.recipe.depth_unit = super::super::recipe::DepthUnit::Bounded;
+        let err = format!("{:#}", bad.validate().unwrap_err());
+        assert!(
+            err.contains("loss.stereo") && err.contains("data.stereo = true"),
+            "{err}"
+        );
+        bad.data.stereo = true;
+        bad.recipe.depth_unit = super::super::recipe::DepthUnit::Image;
+        let err = format!("{:#}", bad.validate().unwrap_err());
+        assert!(
+            err.contains("loss.stereo") && err.contains("recipe.depth_unit"),
+            "{err}"
+        );
+        bad.recipe.depth_unit = super::super::recipe::DepthUnit::Bounded;
+        bad.validate().unwrap();
         let mut bad = cfg;
         bad.model.pose_scale = 0.0;
         let err = format!("{:#}", bad.validate().unwrap_err());

@@ -24,11 +24,11 @@ use anyhow::{Context, Result, bail};
 use tch::{Kind, Tensor};
 
 use fogvo_losses::{
-    IcpOptions, LossTerms, PixelLoss, SourceReduction, edge_aware_smoothness, icp_loss,
-    lsgan_discriminator_loss, lsgan_generator_loss, perceptual_loss, pose_cycle_loss,
-    second_order_smoothness, smoothness_scale_weight, total_loss,
+    IcpOptions, LossTerms, PixelLoss, SourceReduction, edge_aware_smoothness,
+    feature_reconstruction_loss, icp_loss, lsgan_discriminator_loss, lsgan_generator_loss,
+    perceptual_loss, pose_cycle_loss, second_order_smoothness, smoothness_scale_weight, total_loss,
 };
-use fogvo_warp::{backproject, se3};
+use fogvo_warp::{backproject, reconstruct, se3};
 
 use super::adam::Adam;
 use super::config::TrainConfig;
@@ -49,6 +49,10 @@ pub struct Batch {
     /// Ground-truth camera-to-world poses (B, L, 4, 4) f64 when the data has them: only for the
     /// log's pose diagnostics (`yaw_*`), never for a loss.
     pub gt_poses: Option<Tensor>,
+    /// The right camera's snippets (B, L, 3, H, W) of a stereo dataset (`[data] stereo`).
+    pub right_frames: Option<Tensor>,
+    /// The stereo baselines (B,) in metres (right camera at `+b` along x), with `right_frames`.
+    pub baselines: Option<Tensor>,
 }
 
 /// fogvo-losses' feature-extractor view of fogvo-nets' VGG-16 (features at the configured layer,
@@ -175,7 +179,7 @@ fn pairs_of(poses: &Tensor, first: i64, count: i64) -> Tensor {
     poses.narrow(1, first, count).reshape(shape)
 }
 
-fn half_loss(cfg: &TrainConfig, reduction: SourceReduction) -> HalfLoss {
+pub(crate) fn half_loss(cfg: &TrainConfig, reduction: SourceReduction) -> HalfLoss {
     HalfLoss {
         pixel: PixelLoss {
             alpha: cfg.loss.ssim_alpha,
@@ -234,6 +238,113 @@ fn source_transforms(arr: &Arrangement, t_pairs: &Tensor) -> Result<Vec<Tensor>>
             if inverse { Ok(se3::invert(&t)?) } else { Ok(t) }
         })
         .collect()
+}
+
+/// `T_right_left = [I | (-b / unit, 0, 0)]` (the right camera at `+b` along the left camera's x,
+/// in the depth's unit) of every frame of every snippet: (B l, 4, 4) from `baselines` (B,) metres,
+/// of the kind `kind`.
+pub(crate) fn stereo_transforms(baselines: &Tensor, l: i64, unit: f64, kind: Kind) -> Tensor {
+    let b = baselines.size()[0];
+    let device = baselines.device();
+    let eye = Tensor::eye(4, (kind, device));
+    let mut corner = [0.0f32; 16];
+    corner[3] = 1.0;
+    let corner = Tensor::from_slice(&corner)
+        .view([1, 4, 4])
+        .to_kind(kind)
+        .to_device(device);
+    let tx = -(baselines.to_kind(kind) / unit).view([b, 1, 1]);
+    (eye.unsqueeze(0) + corner * tx)
+        .unsqueeze(1)
+        .expand([b, l, 4, 4], false)
+        .reshape([b * l, 4, 4])
+}
+
+/// Zhan et al.'s spatial reconstruction: every frame of every snippet (B l of them) from its right
+/// image with `T_right_left` ([`stereo_transforms`]) and the frame's own depth, at every scale, scored
+/// by the temporal terms' pixel loss (Eq. 5 with `ssim_alpha`, valid mask as configured) and
+/// averaged over scales. `None` without right images.
+pub(crate) fn stereo_half(
+    cfg: &TrainConfig,
+    levels: &[Level],
+    l: i64,
+    t_stereo: &Tensor,
+) -> Result<Option<HalfOutput>> {
+    let mut scales = Vec::with_capacity(levels.len());
+    for lv in levels {
+        let Some(right) = lv.right_frames(0, l) else {
+            return Ok(None);
+        };
+        scales.push(HalfScale {
+            target: lv.frames(0, l),
+            depth: lv.depth(0, l, &cfg.recipe)?,
+            k: lv.k(l),
+            sources: vec![right],
+            masks: vec![None],
+        });
+    }
+    let loss = half_loss(cfg, SourceReduction::Mean);
+    Ok(Some(half_cycle(
+        &loss,
+        std::slice::from_ref(t_stereo),
+        &scales,
+    )?))
+}
+
+/// Zhan et al.'s deep feature reconstruction ([`feature_reconstruction_loss`]): the depth encoder's
+/// first feature map `features` (B l, C, H/2, W/2) of each frame of each snippet of `l` frames against the source's warped
+/// into it with the target's depth at the scale of that size and the estimated motion, for every
+/// source view of the arrangement, and (with `right`: the right images' feature maps and
+/// `T_right_left`) of every frame against its right image's. Both feature maps are detached, so
+/// the term trains depth and pose through the warp and cannot shrink the features; only the warp's
+/// valid pixels count. The mean of the temporal part (itself the mean over the source views) and the
+/// stereo part.
+fn feature_reconstruction(
+    cfg: &TrainConfig,
+    arr: &Arrangement,
+    levels: &[Level],
+    t_pairs: &Tensor,
+    features: &Tensor,
+    right: Option<(&Tensor, &Tensor)>,
+    l: i64,
+) -> Result<Tensor> {
+    let (c, h, w) = (features.size()[1], features.size()[2], features.size()[3]);
+    let b = features.size()[0] / l;
+    let lv = levels
+        .iter()
+        .find(|lv| lv.size() == (h, w))
+        .with_context(|| {
+            format!("loss.feature: no pyramid scale of the feature map's size {h}x{w}")
+        })?;
+    let f = features.detach().view([b, l, c, h, w]);
+    let pick = |first: i64, count: i64| f.narrow(1, first, count).reshape([b * count, c, h, w]);
+    let target = pick(arr.first, arr.count);
+    let depth = lv.depth(arr.first, arr.count, &cfg.recipe)?;
+    let k = lv.k(arr.count);
+    let mut temporal = Vec::with_capacity(arr.sources.len());
+    for (&(src, _), t) in arr.sources.iter().zip(source_transforms(arr, t_pairs)?) {
+        let rec = reconstruct(&pick(src, arr.count), &depth, &t, &k)?;
+        temporal.push(feature_reconstruction_loss(
+            &rec.warped,
+            &target,
+            Some(&rec.valid),
+        )?);
+    }
+    let mut parts = vec![Tensor::stack(&temporal, 0).mean(Kind::Float)];
+    if let Some((right_features, t_stereo)) = right {
+        let rec = reconstruct(
+            &right_features.detach(),
+            &lv.depth(0, l, &cfg.recipe)?,
+            t_stereo,
+            &lv.k(l),
+        )?;
+        parts.push(feature_reconstruction_loss(
+            &rec.warped,
+            &pick(0, l),
+            Some(&rec.valid),
+        )?);
+    }
+    Ok(Tensor::stack(&parts, 0).mean(Kind::Float))
 }
 
 /// Points of an ICP cloud at most (Vid2Depth's clouds are whole depth maps; the brute-force
@@ -591,6 +702,43 @@ pub fn generator_pass(
     }
     if cfg.loss.icp > 0.0 {
         terms.icp = Some(point_cloud_loss(cfg, &arr, &levels, &t_pairs)?);
+    }
+    let t_stereo = match (&batch.right_frames, &batch.baselines) {
+        (Some(_), Some(bl)) => Some(stereo_transforms(
+            bl,
+            l,
+            cfg.loss.stereo_unit,
+            batch.frames.kind(),
+        )),
+        _ => None,
+    };
+    if cfg.loss.stereo > 0.0 {
+        let t = t_stereo
+            .as_ref()
+            .context("loss.stereo needs a stereo batch (data.stereo = true)")?;
+        let st = stereo_half(cfg, &levels, l, t)?
+            .context("loss.stereo needs the right images at every scale")?;
+        terms.stereo = Some(st.photometric);
+    }
+    if cfg.loss.feature > 0.0 {
+        let right_features = match (&batch.right_frames, &t_stereo) {
+            (Some(r), Some(_)) => Some(tch::no_grad(|| {
+                nets.generator
+                    .depth
+                    .first_features(&r.reshape([b * l, 3, h, w]), true)
+            })?),
+            _ => None,
+        };
+        let right = right_features.as_ref().zip(t_stereo.as_ref());
+        terms.feature = Some(feature_reconstruction(
+            cfg,
+            &arr,
+            &levels,
+            &t_pairs,
+            &depth_out.features,
+            right,
+            l,
+        )?);
     }
     let multitask = if cfg.method.multitask_depth {
         let mt = multitask_terms(cfg, nets, &flat, &depth_out, &levels)?;

@@ -52,6 +52,7 @@ impl SnippetDataset {
             seed: cfg.run.seed,
             cache: d.cache,
             load_depth: false,
+            stereo: d.stereo,
         };
         let dataset = Dataset::open(root, &dc)
             .with_context(|| format!("training data under {}", root.display()))?;
@@ -101,7 +102,17 @@ impl SnippetDataset {
             frames: batch.frames,
             k: batch.k,
             gt_poses: batch.poses,
+            right_frames: batch.right_frames,
+            baselines: batch.baselines,
         })
+    }
+
+    /// How many snippets of step `step`'s batch were flipped.
+    #[cfg(test)]
+    pub fn flipped_in(&mut self, step: u64) -> usize {
+        let (epoch, b) = self.position(step);
+        let batch = self.loader.batch(epoch, b).unwrap();
+        batch.flipped.iter().filter(|&&f| f).count()
     }
 
     /// What the data is, for the log.
@@ -139,6 +150,8 @@ impl Prefetcher {
             frames: batch.frames,
             k: batch.k,
             gt_poses: batch.poses,
+            right_frames: batch.right_frames,
+            baselines: batch.baselines,
         })
     }
 }

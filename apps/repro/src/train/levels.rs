@@ -26,6 +26,8 @@ pub struct Level {
     pub disp_native: Tensor,
     /// The forward pose pass's explainability masks at the loss size, (B, L-1, h, w).
     masks: Option<Tensor>,
+    /// The right camera's frames at the loss size, (B, L, 3, h, w), of a stereo batch.
+    right: Option<Tensor>,
 }
 
 impl Level {
@@ -40,6 +42,20 @@ impl Level {
         self.frames
             .narrow(1, first, count)
             .reshape([b * count, 3, h, w])
+    }
+
+    /// The right images of frames `first..first + count` (B count, 3, h, w), of a stereo batch.
+    pub fn right_frames(&self, first: i64, count: i64) -> Option<Tensor> {
+        let (b, _, h, w) = self.dims();
+        self.right
+            .as_ref()
+            .map(|r| r.narrow(1, first, count).reshape([b * count, 3, h, w]))
+    }
+
+    /// The loss size `(h, w)` of this scale.
+    pub fn size(&self) -> (i64, i64) {
+        let (_, _, h, w) = self.dims();
+        (h, w)
     }
 
     /// The explainability masks of pairs `first..first + count`: (B count, 1, h, w).
@@ -121,6 +137,10 @@ pub fn build(
     let size = batch.frames.size();
     let (b, l, h, w) = (size[0], size[1], size[3], size[4]);
     let flat = batch.frames.reshape([b * l, 3, h, w]);
+    let right_flat = batch
+        .right_frames
+        .as_ref()
+        .map(|r| r.reshape([b * l, 3, h, w]));
     let grid = cfg.model.pyramid_grid.pyramid();
     let full = cfg.recipe.full_resolution_scales;
     let mut levels = Vec::with_capacity(disparities.len());
@@ -138,6 +158,13 @@ pub fn build(
             .get(s)
             .map(|m| at_loss_size(m, grid, full, h, w))
             .transpose()?;
+        let right = right_flat
+            .as_ref()
+            .map(|r| -> Result<Tensor> {
+                // The left frames' operation (a same-size downsample is what scale 0 does to them).
+                Ok(grid.downsample(r, h_s, w_s)?.view([b, l, 3, h_s, w_s]))
+            })
+            .transpose()?;
         levels.push(Level {
             frames: frames.view([b, l, 3, h_s, w_s]),
             native_frames,
@@ -145,6 +172,7 @@ pub fn build(
             disp: disp.view([b, l, 1, h_s, w_s]),
             disp_native: disp_native.shallow_clone(),
             masks,
+            right,
         });
     }
     Ok(levels)

@@ -34,7 +34,7 @@ use rundir::{JsonlLog, RunDir, write_atomic};
 /// The loss terms shown in the progress bar.
 const BAR_TERMS: [&str; 5] = ["photometric", "cycle", "gan", "rec", "d_loss"];
 /// Loss terms drawn in the training curves.
-pub const CURVE_TERMS: [&str; 14] = [
+pub const CURVE_TERMS: [&str; 16] = [
     "g_total",
     "photometric",
     "photometric_fwd",
@@ -49,6 +49,8 @@ pub const CURVE_TERMS: [&str; 14] = [
     "aux",
     "icp",
     "teacher",
+    "stereo",
+    "feature",
 ];
 
 /// A run's networks and optimisers, stepped batch by batch.
@@ -118,6 +120,8 @@ impl Trainer {
             frames: batch.frames.to_device(device),
             k: batch.k.to_device(device),
             gt_poses: batch.gt_poses.as_ref().map(|p| p.shallow_clone()),
+            right_frames: batch.right_frames.as_ref().map(|r| r.to_device(device)),
+            baselines: batch.baselines.as_ref().map(|b| b.to_device(device)),
         };
         let factor = self.cfg.optim.lr_factor(self.step, self.cfg.run.steps);
         self.adam_g.set_lr(self.cfg.optim.lr * factor);

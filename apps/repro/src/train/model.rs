@@ -44,24 +44,41 @@ pub struct DepthOutput {
     pub disparities: Vec<Tensor>,
     /// Transmissions (multi-task only).
     pub transmissions: Option<Vec<Tensor>>,
+    /// The encoder's first feature map (N, C, H/2, W/2) (Zhan et al.'s feature reconstruction).
+    pub features: Tensor,
 }
 
 impl DepthModule {
     /// Full training-time forward (transmissions too when multi-task).
     pub fn forward_t(&self, images: &Tensor, train: bool) -> Result<DepthOutput> {
         Ok(match self {
-            DepthModule::Plain(n) => DepthOutput {
-                disparities: n.forward_t(images, train)?,
-                transmissions: None,
-            },
+            DepthModule::Plain(n) => {
+                let (disparities, mut features) = n.forward_with_features_t(images, train)?;
+                DepthOutput {
+                    disparities,
+                    transmissions: None,
+                    features: features.swap_remove(0),
+                }
+            }
             DepthModule::MultiTask(n) => {
-                let o = n.forward_t(images, train)?;
+                let (o, mut features) = n.forward_with_features_t(images, train)?;
                 DepthOutput {
                     disparities: o.disparities,
                     transmissions: Some(o.transmissions),
+                    features: features.swap_remove(0),
                 }
             }
         })
+    }
+
+    /// The encoder's first feature map (N, C, H/2, W/2) of `images`, without the decoders (the
+    /// right images of Zhan et al.'s stereo feature reconstruction).
+    pub fn first_features(&self, images: &Tensor, train: bool) -> Result<Tensor> {
+        let mut f = match self {
+            DepthModule::Plain(n) => n.encoder().forward_t(images, train)?,
+            DepthModule::MultiTask(n) => n.encoder().forward_t(images, train)?,
+        };
+        Ok(f.swap_remove(0))
     }
 
     /// Test-time forward: disparities only (the transmission decoder is not run).

@@ -507,3 +507,138 @@ fn vid2depth_preset_and_pose_options_take_a_finite_step() {
     // The zero-weight regressor predicts no yaw at the first step: its error is the true yaw.
     assert!((l.values["yaw_err_net"] - l.values["yaw_gt_abs"]).abs() < 1e-6);
 }
+
+/// The tiny world of [`world`] with the right camera (`repro synth --right`).
+fn stereo_world(dir: &Path) -> PathBuf {
+    let root = dir.join("stereo-world");
+    let wc = WorldConfig {
+        sequences: 2,
+        frames: 10,
+        size: ImageSize {
+            height: 64,
+            width: 64,
+        },
+        beta: 0.02,
+        seed: 3,
+        right: true,
+        illumination: true,
+    };
+    generate_world(&wc, &root, false).unwrap();
+    root
+}
+
+/// The `zhan` preset: one step on a stereo world gives finite, positive stereo and feature terms
+/// and moves the depth and pose nets; with flips (the swapped stereo pairs) it still steps.
+#[test]
+fn zhan_preset_takes_a_finite_step_with_stereo_and_feature_terms() {
+    let _g = rng_lock();
+    let dir = tempfile::tempdir().unwrap();
+    let root = stereo_world(dir.path());
+    let mut cfg = tiny("zhan");
+    cfg.validate().unwrap();
+    let mut t = Trainer::new(&cfg, Device::Cpu, None).unwrap();
+    let before = snapshot(&t.nets.all_stores());
+    let mut last = None;
+    for step in 0..2 {
+        let batch = world_batch(&root, &cfg, step);
+        assert_eq!(
+            batch.right_frames.as_ref().unwrap().size(),
+            batch.frames.size()
+        );
+        let (l, _) = t.train_step(&batch).unwrap();
+        for k in ["stereo", "feature", "photometric", "smoothness"] {
+            let v = l.values[k];
+            assert!(v.is_finite() && v > 0.0, "step {step}: {k} = {v}");
+        }
+        for k in ["icp", "gan", "cycle", "mask_reg"] {
+            assert!(!l.values.contains_key(k), "{k} computed");
+        }
+        last = Some(l);
+    }
+    let after = snapshot(&t.nets.all_stores());
+    for net in ["depth", "pose"] {
+        let moved = before
+            .iter()
+            .filter(|(k, _)| k.starts_with(&format!("{net}/")))
+            .any(|(k, v)| (v - &after[k]).abs().max().double_value(&[]) > 0.0);
+        assert!(moved, "{net} did not move");
+    }
+    // The stereo term is computed only with its weight; without right images it is an error
+    // caught by the config check.
+    let l = last.unwrap();
+    assert!(l.values["g_total"] > l.values["stereo"]);
+    cfg.data.augment = true;
+    let mut t = Trainer::new(&cfg, Device::Cpu, None).unwrap();
+    let mut flipped = 0;
+    for step in 0..4 {
+        let mut ds = SnippetDataset::open(&cfg, &root).unwrap();
+        let batch = ds.batch(step).unwrap();
+        let (l, _) = t.train_step(&batch).unwrap();
+        assert!(l.values["stereo"].is_finite() && l.values["feature"].is_finite());
+        flipped += ds.flipped_in(step);
+    }
+    assert!(flipped > 0, "no flipped snippet in 4 augmented batches");
+    let mut no_right = cfg.clone();
+    no_right.data.stereo = false;
+    let err = format!("{:#}", no_right.validate().unwrap_err());
+    assert!(err.contains("data.stereo = true"), "{err}");
+}
+
+/// A known-answer check of the stereo term's machinery (`stereo_transforms` + the temporal terms'
+/// pixel loss, `half_cycle`): with the world's true depth (in `stereo_unit`s) and baseline, the
+/// right image reconstructs the left one better than with no baseline or twice the baseline.
+#[test]
+fn stereo_term_is_lowest_with_the_true_baseline() {
+    use super::cycle::{half_loss, stereo_transforms};
+    use super::half::{HalfScale, half_cycle};
+    use crate::data::{Dataset, DatasetConfig};
+    let dir = tempfile::tempdir().unwrap();
+    let root = stereo_world(dir.path());
+    let cfg = tiny("zhan");
+    let ds = Dataset::open(
+        &root,
+        &DatasetConfig {
+            sequences: vec!["00".into()],
+            size: (64, 64),
+            augment: None,
+            load_depth: true,
+            stereo: true,
+            ..DatasetConfig::default()
+        },
+    )
+    .unwrap();
+    let s = ds.get(0).unwrap();
+    let l = s.frames.size()[0];
+    let unit = cfg.loss.stereo_unit;
+    let depth = s.depth.as_ref().unwrap();
+    let depth = depth.where_self(&depth.gt(0.0), &Tensor::from(1.0e4f32)) / unit;
+    let k = s
+        .intrinsics
+        .to_tensor(1, Device::Cpu)
+        .expand([l, 3, 3], false)
+        .contiguous();
+    let scale = HalfScale {
+        target: s.frames.shallow_clone(),
+        depth,
+        k,
+        sources: vec![s.right_frames.as_ref().unwrap().shallow_clone()],
+        masks: vec![None],
+    };
+    let b = s.baseline.unwrap() as f32;
+    let loss = |baseline: f32| {
+        let t = stereo_transforms(&Tensor::from_slice(&[baseline]), l, unit, tch::Kind::Float);
+        let out = half_cycle(
+            &half_loss(&cfg, fogvo_losses::SourceReduction::Mean),
+            &[t],
+            std::slice::from_ref(&scale),
+        )
+        .unwrap();
+        out.photometric.double_value(&[])
+    };
+    let (right, none, double) = (loss(b), loss(0.0), loss(2.0 * b));
+    eprintln!("stereo term: {right:.4} at b, {none:.4} at 0, {double:.4} at 2b");
+    assert!(
+        right > 0.0 && right * 1.5 < none && right * 1.2 < double,
+        "stereo term {right} at the true baseline, {none} at 0, {double} at 2b"
+    );
+}
