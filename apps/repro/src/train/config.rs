@@ -342,12 +342,18 @@ impl TrainConfig {
     /// `[loss]` and `[recipe]`: sizes, schedule (including the warm-up `[optim] backward_start_step`),
     /// data and `[experimental]` come from `self`. The five paper variants share one `[loss]` and
     /// `[recipe]` (a test checks it), so their rows differ only in their modules; the comparison
-    /// presets (`sfmlearner`, `monodepth2`) bring their own losses and recipe.
+    /// presets (`sfmlearner`, `monodepth2`) bring their own losses and recipe. A variant's
+    /// `[data] stereo` (what its `[loss] stereo` needs) and the unit of its pose outputs,
+    /// `[model] pose_scale` and `rotation_scale` (they go with `[recipe] depth_unit`: the `zhan`
+    /// preset's metric depth), come from the variant too; every other shipped config has the base's.
     pub fn with_variant(&self, variant: &TrainConfig) -> TrainConfig {
         let mut c = self.clone();
         c.method = variant.method;
         c.loss = variant.loss.clone();
         c.recipe = variant.recipe.clone();
+        c.data.stereo = variant.data.stereo;
+        c.model.pose_scale = variant.model.pose_scale;
+        c.model.rotation_scale = variant.model.rotation_scale;
         c.run.name = variant.run.name.clone();
         c
     }
@@ -647,6 +653,29 @@ mod tests {
         assert_eq!(c.optim, base.optim);
         assert_eq!(c.optim.backward_start_step, 100);
         assert_eq!((c.data.height, c.data.width), (128, 416));
+        // The zhan preset keeps its stereo data and metric pose unit on any base.
+        let z = base.with_variant(&load("zhan"));
+        z.validate().unwrap();
+        assert!(z.data.stereo && z.loss.stereo > 0.0);
+        assert_eq!((z.model.pose_scale, z.model.rotation_scale), (0.2, 0.01));
+        assert_eq!((z.data.height, z.data.width), (128, 416));
+        for n in [
+            "baseline",
+            "cycle",
+            "robust",
+            "multitask",
+            "complete",
+            "sfmlearner",
+            "monodepth2",
+            "vid2depth",
+        ] {
+            let v = load(n);
+            assert!(
+                !v.data.stereo && v.loss.stereo == 0.0 && v.loss.feature == 0.0,
+                "{n}"
+            );
+            assert_eq!(base.with_variant(&v).model, base.model, "{n}");
+        }
     }
 
     #[test]
