@@ -195,7 +195,7 @@ pub fn report_cmd(a: &ReportArgs) -> Result<()> {
 
 /// The row name of a variant's poses with refined rotations.
 fn refined_label(variant: &str) -> String {
-    format!("{} + rotation refinement", report::label(variant))
+    format!("{}{}", report::label(variant), report::REFINED_SUFFIX)
 }
 
 /// The full-trajectory metrics of the sequences that have them.

@@ -203,10 +203,11 @@ pub const QUOTED: &str = "quoted from the paper, not run here";
 
 /// The comparison presets, configurations of the same trainer measured here (`configs/<name>.toml`):
 /// (config name, label). Their rows go in Tables 2 and 4, marked as measured, next to the quoted ones.
-pub const COMPARISON_ROWS: [(&str, &str); 4] = [
+pub const COMPARISON_ROWS: [(&str, &str); 5] = [
     ("sfmlearner", "SfMLearner [16]"),
     ("monodepth2", "Monodepth2 (Godard et al., ICCV 2019)"),
     ("vid2depth", "Vid2Depth [30]"),
+    ("geonet", "GeoNet [17] (first, rigid stage)"),
     ("zhan", "Zhan et al. [13]"),
 ];
 
@@ -215,6 +216,18 @@ fn comparison_label(variant: &str) -> Option<&'static str> {
         .iter()
         .find(|(k, _)| *k == variant)
         .map(|(_, l)| *l)
+}
+
+/// Suffix of the rows whose poses had their rotations refined at test time (`repro ablation
+/// --refine-pose`).
+pub const REFINED_SUFFIX: &str = " + rotation refinement";
+
+/// The comparison preset a refined row belongs to (`"vid2depth + rotation refinement"`).
+fn refined_comparison(variant: &str) -> Option<&'static str> {
+    variant
+        .strip_suffix(REFINED_SUFFIX)
+        .and_then(|v| COMPARISON_ROWS.iter().find(|(k, _)| *k == v))
+        .map(|(k, _)| *k)
 }
 
 /// Label of a variant in the paper's words (the config name when it is not one of the five).
@@ -290,6 +303,7 @@ pub fn tables_markdown(inp: &TableInputs) -> String {
         rows.extend(inp.results.iter().filter(|r| {
             !ABLATION_ROWS.iter().any(|(k, _)| *k == r.variant)
                 && comparison_label(&r.variant).is_none()
+                && refined_comparison(&r.variant).is_none()
         }));
         rows
     };
@@ -423,6 +437,22 @@ pub fn tables_markdown(inp: &TableInputs) -> String {
             r.variant,
             cells.join(" | ")
         );
+        if let Some(refined) = inp
+            .results
+            .iter()
+            .find(|x| refined_comparison(&x.variant) == Some(r.variant.as_str()))
+        {
+            let cells: Vec<String> = ["09", "10"]
+                .iter()
+                .map(|s| pose_cell(&refined.pose, s))
+                .collect();
+            let _ = writeln!(
+                md,
+                "| {l} (measured here, configs/{}.toml){REFINED_SUFFIX} | {} |",
+                r.variant,
+                cells.join(" | ")
+            );
+        }
     }
     let row = match find("complete") {
         Some(r) => ["09", "10"]
@@ -586,12 +616,28 @@ mod tests {
             context: "test".into(),
             cap: 50.0,
             sequences: vec!["09".into()],
-            results: vec![VariantResult {
-                variant: "monodepth2".into(),
-                depth: Outcome::Ok(scores(0.222)),
-                pose: Outcome::Ok(pose),
-                trajectory: BTreeMap::new(),
-            }],
+            results: vec![
+                VariantResult {
+                    variant: "monodepth2".into(),
+                    depth: Outcome::Ok(scores(0.222)),
+                    pose: Outcome::Ok(pose.clone()),
+                    trajectory: BTreeMap::new(),
+                },
+                // Its refined poses (`--refine-pose`) follow it in Table 4, not in Table 3.
+                VariantResult {
+                    variant: format!("monodepth2{REFINED_SUFFIX}"),
+                    depth: Outcome::NotApplicable,
+                    pose: Outcome::Ok(BTreeMap::from([(
+                        "09".to_string(),
+                        AteScore {
+                            mean: 0.0177,
+                            std: 0.0088,
+                            count: 5,
+                        },
+                    )])),
+                    trajectory: BTreeMap::new(),
+                },
+            ],
             extra: vec![],
         };
         let md = tables_markdown(&inp);
@@ -622,7 +668,13 @@ mod tests {
             .next()
             .unwrap();
         assert!(
-            !t1.contains("0.222") && !t3.contains("0.0211"),
+            t4.contains(
+                "(measured here, configs/monodepth2.toml) + rotation refinement | 0.0177 ± 0.0088 |"
+            ),
+            "{t4}"
+        );
+        assert!(
+            !t1.contains("0.222") && !t3.contains("0.0211") && !t3.contains("0.0177"),
             "not an ablation row"
         );
     }
