@@ -455,17 +455,29 @@ fn initial_pose_is_every_inputs_first_prediction_and_the_regressor_learns() {
 }
 
 /// `rotation_scale` scales only the rotation outputs: the same weights of a pose CNN give rotations
-/// `r / t` times those of `pose_scale` alone and the same translations; with `initial_pose` the first prediction is
-/// still exactly `p0`. With `flow_features` the first layer reads 288 more inputs, and a pair whose
+/// `r / t` times those of `pose_scale` alone and the same translations; with `initial_pose` the
+/// first prediction is still exactly `p0`. With `flow_features` the first layer reads 288 more inputs, and a pair whose
 /// second frame is shifted gets other poses than the unshifted pair.
 #[test]
 fn rotation_scale_and_flow_features_change_only_what_they_say() {
-    tch::manual_seed(5);
     let snippet = Tensor::rand([1, 3, 3, 64, 64], (Kind::Float, Device::Cpu));
-    let run = |cfg: &PoseNetConfig| {
-        tch::manual_seed(11);
+    // Every net of this test gets the weights of one reference net of its architecture (the global
+    // RNG is shared with tests running in parallel, so seeding is not enough).
+    let reference = |cfg: &PoseNetConfig| {
         let vs = VarStore::new(Device::Cpu);
+        PoseNet::new(&vs.root(), cfg).unwrap();
+        vs
+    };
+    let cnn_weights = reference(&PoseNetConfig {
+        lstm_layers: 0,
+        ..PoseNetConfig::tiny()
+    });
+    let run = |cfg: &PoseNetConfig| {
+        let mut vs = VarStore::new(Device::Cpu);
         let net = PoseNet::new(&vs.root(), cfg).unwrap();
+        if cfg.lstm_layers == 0 && !cfg.flow_features && cfg.initial_pose.is_none() {
+            vs.copy(&cnn_weights).unwrap();
+        }
         (net.forward_t(&snippet, false).unwrap().poses, vs)
     };
     // A pose CNN (no LSTM): with the LSTM the initial-pose head's scaled rotations are also LSTM
@@ -509,7 +521,6 @@ fn rotation_scale_and_flow_features_change_only_what_they_say() {
         fc1.size()[1],
         vs_plain.variables()["fc1.weight"].size()[1] + crate::FLOW_FEATURES
     );
-    tch::manual_seed(11);
     let vs = VarStore::new(Device::Cpu);
     let net = PoseNet::new(&vs.root(), &flow_cfg).unwrap();
     let shifted = Tensor::cat(
