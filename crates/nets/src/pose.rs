@@ -147,6 +147,8 @@ pub struct PoseNet {
     recurrent: Option<(Linear, BiLstm)>,
     regressor: Linear,
     mask_decoder: Option<Decoder>,
+    /// [`dof_scales`] as a (6,) f32 tensor, made once.
+    scales: Tensor,
     config: PoseNetConfig,
 }
 
@@ -240,6 +242,8 @@ impl PoseNet {
             recurrent,
             regressor,
             mask_decoder,
+            scales: Tensor::from_slice(&dof_scales(config).map(|v| v as f32))
+                .f_to_device(path.device())?,
             config: config.clone(),
         })
     }
@@ -340,8 +344,8 @@ impl PoseNet {
 
     /// The per-DoF output scales (6,) in the kind and on the device of `like`.
     fn scales(&self, like: &Tensor) -> Result<Tensor> {
-        let s: Vec<f32> = dof_scales(&self.config).iter().map(|&v| v as f32).collect();
-        Ok(Tensor::from_slice(&s)
+        Ok(self
+            .scales
             .f_to_kind(like.kind())?
             .f_to_device(like.device())?)
     }

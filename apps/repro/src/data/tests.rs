@@ -503,46 +503,15 @@ fn errors_name_the_file() {
 /// by the same margin over the unwarped right image as the temporal warp test of the world.
 #[test]
 fn stereo_warp_with_the_true_baseline_reconstructs_the_left_image() {
-    let dir = tempfile::tempdir().unwrap();
-    let wc = WorldConfig {
-        sequences: 1,
-        frames: 4,
-        size: "64x208".parse().unwrap(),
-        beta: 0.02,
-        seed: 5,
-        right: true,
-        illumination: true,
-    };
-    generate_world(&wc, dir.path(), false).unwrap();
-    let cfg = |image_dir: &str| DatasetConfig {
-        sequences: vec!["00".into()],
-        image_dir: Some(image_dir.into()),
-        snippet_len: 2,
-        ..world_cfg()
-    };
-    let left = Dataset::open(dir.path(), &cfg("image_2")).unwrap();
-    let right = Dataset::open(dir.path(), &cfg("image_3")).unwrap();
+    let dir = stereo_world();
+    let ds = Dataset::open(dir.path(), &stereo_cfg()).unwrap();
     let b = crate::synth::STEREO_BASELINE as f32;
-    let t = Tensor::from_slice(&[
-        1.0f32, 0.0, 0.0, -b, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0,
-    ])
-    .view([1, 4, 4]);
-    for i in 0..left.len() {
-        let (l, r) = (left.get(i).unwrap(), right.get(i).unwrap());
-        let depth = l.depth.as_ref().unwrap().get(0).unsqueeze(0);
-        let depth = depth.where_self(&depth.gt(0.0), &Tensor::from(1.0e4f32));
-        let k = l.intrinsics.to_tensor(1, tch::Device::Cpu);
-        let (tgt, src) = (l.frames.get(0).unsqueeze(0), r.frames.get(0).unsqueeze(0));
-        let rec = fogvo_warp::reconstruct(&src, &depth, &t, &k).unwrap();
-        let v = rec.valid.to_kind(Kind::Float);
-        let l1 = |a: &Tensor| {
-            ((a - &tgt).abs().mean_dim(1, true, Kind::Float) * &v)
-                .sum(Kind::Float)
-                .double_value(&[])
-                / v.sum(Kind::Float).double_value(&[])
-        };
-        let (warped, unwarped) = (l1(&rec.warped), l1(&src));
-        let valid = v.mean(Kind::Float).double_value(&[]);
+    for i in 0..ds.len() {
+        let s = ds.get(i).unwrap();
+        let (right, depth) = (s.right_frames.as_ref().unwrap(), s.depth.as_ref().unwrap());
+        let err = |tx: f32| stereo_warp_error(&s.frames, right, depth, &s.intrinsics, tx);
+        // At tx = 0 the warp is the identity: the unwarped right image, every pixel valid.
+        let ((warped, valid), (unwarped, _)) = (err(-b), err(0.0));
         eprintln!("pair {i}: stereo warp {warped:.4}, unwarped {unwarped:.4}, valid {valid:.2}");
         assert!(valid > 0.7, "pair {i}: valid share {valid}");
         assert!(
@@ -578,8 +547,14 @@ fn stereo_cfg() -> DatasetConfig {
 }
 
 /// Mean L1 over the valid pixels of frame 0 of `src` warped into frame 0 of `tgt` with `tgt`'s
-/// depth `depth` (L, 1, H, W) and `T_src_tgt = [I | (tx, 0, 0)]`.
-fn stereo_warp_error(tgt: &Tensor, src: &Tensor, depth: &Tensor, k: &Intrinsics, tx: f32) -> f64 {
+/// depth `depth` (L, 1, H, W) and `T_src_tgt = [I | (tx, 0, 0)]`, and the share of valid pixels.
+fn stereo_warp_error(
+    tgt: &Tensor,
+    src: &Tensor,
+    depth: &Tensor,
+    k: &Intrinsics,
+    tx: f32,
+) -> (f64, f64) {
     let t = Tensor::from_slice(&[
         1.0f32, 0.0, 0.0, tx, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0,
     ])
@@ -590,10 +565,11 @@ fn stereo_warp_error(tgt: &Tensor, src: &Tensor, depth: &Tensor, k: &Intrinsics,
     let (tgt, src) = (tgt.get(0).unsqueeze(0), src.get(0).unsqueeze(0));
     let rec = fogvo_warp::reconstruct(&src, &depth, &t, &k).unwrap();
     let v = rec.valid.to_kind(Kind::Float);
-    ((&rec.warped - &tgt).abs().mean_dim(1, true, Kind::Float) * &v)
+    let err = ((&rec.warped - &tgt).abs().mean_dim(1, true, Kind::Float) * &v)
         .sum(Kind::Float)
         .double_value(&[])
-        / v.sum(Kind::Float).double_value(&[])
+        / v.sum(Kind::Float).double_value(&[]);
+    (err, v.mean(Kind::Float).double_value(&[]))
 }
 
 /// `stereo = true` reads image_3 beside the left frames with the calib's baseline; a flipped stereo
@@ -623,7 +599,7 @@ fn stereo_snippets_carry_the_right_images_and_flips_swap_them() {
     .unwrap();
     assert_eq!(max_abs_diff(right, &image3.get(0).unwrap().frames), 0.0);
     let depth = plain.depth.as_ref().unwrap();
-    let err = |tx: f32| stereo_warp_error(&plain.frames, right, depth, &plain.intrinsics, tx);
+    let err = |tx: f32| stereo_warp_error(&plain.frames, right, depth, &plain.intrinsics, tx).0;
     let (true_b, no_b) = (err(-b as f32), err(0.0));
     eprintln!("stereo warp: {true_b:.4} at the baseline, {no_b:.4} at 0");
     assert!(
@@ -657,7 +633,7 @@ fn stereo_snippets_carry_the_right_images_and_flips_swap_them() {
     // view is at -b from it: warping the new left into the new right checks the swapped geometry.
     let right_depth = flip(depth);
     let f_right = f.right_frames.as_ref().unwrap();
-    let err = |tx: f32| stereo_warp_error(f_right, &f.frames, &right_depth, &f.intrinsics, tx);
+    let err = |tx: f32| stereo_warp_error(f_right, &f.frames, &right_depth, &f.intrinsics, tx).0;
     let (true_b, no_b, wrong_side) = (err(b as f32), err(0.0), err(-b as f32));
     eprintln!("flipped stereo warp: {true_b:.4} at +b, {no_b:.4} at 0, {wrong_side:.4} at -b");
     assert!(

@@ -133,8 +133,7 @@ pub fn refine_pairs(
             .unsqueeze(0)
             .expand([chunk.len() as i64, 3, 3], false)
             .contiguous();
-        let delta = align(&tgt, &src, &d, &kb, &t0, o)?;
-        let refined = tch::no_grad(|| corrected(&delta, &t0))?
+        let refined = refine_motions(&tgt, &src, &d, &kb, &t0, o)?
             .to_device(Device::Cpu)
             .to_kind(Kind::Double);
         let v: Vec<f64> = Vec::<f64>::try_from(&refined.contiguous().view([-1]))?;

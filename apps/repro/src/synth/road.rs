@@ -551,15 +551,7 @@ fn seg_square_distances(a: (f64, f64), b: (f64, f64), sq: (f64, f64, f64, f64)) 
 #[inline]
 fn seg_project(a: [f32; 2], b: [f32; 2], p: [f32; 2]) -> (f32, f32) {
     let (ex, ez) = (b[0] - a[0], b[1] - a[1]);
-    let (px, pz) = (p[0] - a[0], p[1] - a[1]);
-    let l2 = ex * ex + ez * ez;
-    let s = if l2 > 0.0 {
-        ((px * ex + pz * ez) / l2).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
-    let (dx, dz) = (px - s * ex, pz - s * ez);
-    (s, dx * dx + dz * dz)
+    seg_project_pre(a[0], a[1], ex, ez, ex * ex + ez * ez, p[0], p[1])
 }
 
 /// Greedy polyline simplification: a vertex is dropped while every skipped point (and its height) stays

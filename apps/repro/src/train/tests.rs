@@ -43,8 +43,9 @@ pub(crate) fn rng_lock() -> std::sync::MutexGuard<'static, ()> {
     TORCH_RNG.lock().unwrap_or_else(|e| e.into_inner())
 }
 
-fn world(dir: &Path) -> PathBuf {
-    let root = dir.join("world");
+/// A tiny world under `dir/name`: 2 sequences x 10 frames at 64x64, with the right camera if `right`.
+fn tiny_world(dir: &Path, name: &str, right: bool) -> PathBuf {
+    let root = dir.join(name);
     let wc = WorldConfig {
         sequences: 2,
         frames: 10,
@@ -54,11 +55,15 @@ fn world(dir: &Path) -> PathBuf {
         },
         beta: 0.02,
         seed: 3,
-        right: false,
+        right,
         illumination: true,
     };
     generate_world(&wc, &root, false).unwrap();
     root
+}
+
+fn world(dir: &Path) -> PathBuf {
+    tiny_world(dir, "world", false)
 }
 
 fn snapshot(stores: &[(&'static str, &tch::nn::VarStore)]) -> BTreeMap<String, Tensor> {
@@ -510,21 +515,7 @@ fn vid2depth_preset_and_pose_options_take_a_finite_step() {
 
 /// The tiny world of [`world`] with the right camera (`repro synth --right`).
 fn stereo_world(dir: &Path) -> PathBuf {
-    let root = dir.join("stereo-world");
-    let wc = WorldConfig {
-        sequences: 2,
-        frames: 10,
-        size: ImageSize {
-            height: 64,
-            width: 64,
-        },
-        beta: 0.02,
-        seed: 3,
-        right: true,
-        illumination: true,
-    };
-    generate_world(&wc, &root, false).unwrap();
-    root
+    tiny_world(dir, "stereo-world", true)
 }
 
 /// The `zhan` preset: one step on a stereo world gives finite, positive stereo and feature terms
