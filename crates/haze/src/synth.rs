@@ -206,7 +206,9 @@ fn raw_transmission(
 }
 
 /// `exp(x)` for `x <= 0` (a transmission exponent), vectorisable: range reduction
-/// `x = n ln2 + r`, a degree-6 polynomial for `e^r` on `|r| <= ln2 / 2` (relative error < 2e-7),
+/// `x = n ln2 + r`, a degree-6 polynomial for `e^r` on `|r| <= ln2 / 2` (relative error below
+/// 2.6e-7 against the exact `exp`: the Taylor remainder `r^7 / 7!` is up to 1.2e-7, plus f32 rounding;
+/// the largest of 6e7 evenly spaced points of [-87, 0] was 2.54e-7, at x = -26.686),
 /// and `2^n` through the exponent bits. `-inf` and very negative `x` give 0; NaN is not expected.
 #[inline(always)]
 pub(crate) fn fast_exp(x: f32) -> f32 {

@@ -75,7 +75,8 @@ proptest! {
     fn fast_exp_matches_std(x in -90.0f32..0.0) {
         let a = crate::synth::fast_exp(x);
         let b = x.exp();
-        prop_assert!((a - b).abs() <= 2e-7 * b + 1e-37, "x {x}: {a} vs {b}");
+        // fast_exp's 2.6e-7 bound against the exact exp, plus one ulp (1.2e-7) of the f32 `exp`.
+        prop_assert!((a - b).abs() <= 4e-7 * b + 1e-37, "x {x}: {a} vs {b}");
     }
 }
 
