@@ -22,7 +22,10 @@ What the exported graphs compute (the test-time path of `repro infer`):
 - pose.onnx: `snippet` (B, L, 3, H, W) RGB in [0, 1], L = the sidecar's `pose.snippet_length` (fixed
   at export: the BiLSTM is unrolled over L steps) -> `poses` (B, L-1, 6), `[wx, wy, wz, tx, ty, tz]`
   (axis-angle in radians, translation up to scale) of each consecutive pair, T = [[R(w), t], [0, 1]]
-  mapping points of frame i into frame i+1. The explainability masks are not exported.
+  mapping points of frame i into frame i+1. The explainability masks are not exported. With the
+  sidecar's `flow_features` the graph also computes fogvo_nets::cell_flow (parameter-free coarse
+  Lucas-Kanade flow, its cell means as matrix products), and `rotation_scale` (when set) scales the
+  rotation outputs instead of `pose_scale`.
 """
 
 import argparse
@@ -43,6 +46,14 @@ IMAGENET_MEAN = [0.485, 0.456, 0.406]
 IMAGENET_STD = [0.229, 0.224, 0.225]
 BN_EPS = 1e-5
 ONNX_OPSET = 18
+# fogvo_nets::motion (the pose net's optional Lucas-Kanade flow features): same constants.
+FLOW_LEVELS = 3
+FLOW_CELLS = (4, 12)
+FLOW_UNIT = 2.0
+FLOW_CLAMP = 4.0
+FLOW_EPS_REL = 1e-2
+FLOW_EPS_ABS = 1e-7
+FLOW_FEATURES = FLOW_LEVELS * 2 * FLOW_CELLS[0] * FLOW_CELLS[1]
 
 
 def fail(message):
@@ -233,6 +244,51 @@ class DepthExport(nn.Module):
         return disp, depth
 
 
+def cell_means(n, cells):
+    """(cells, n): row i averages the bin [floor(i n / cells), ceil((i + 1) n / cells)), as
+    adaptive_avg_pool2d does; a matrix product instead of the pooling, which the ONNX exporter
+    does not take when n is not a multiple of cells."""
+    m = torch.zeros(cells, n)
+    for i in range(cells):
+        lo, hi = (i * n) // cells, -((-(i + 1) * n) // cells)
+        m[i, lo:hi] = 1.0 / (hi - lo)
+    return m
+
+
+def level_flow(g0, g1):
+    """Lucas-Kanade flow per cell of grey (N, 1, h, w) images: (N, 2, rows, cols), as
+    fogvo_nets::motion::level_flow (central differences of the mean image, I_t = g1 - g0)."""
+    h, w = g0.shape[-2:]
+    mean = (g0 + g1) * 0.5
+    ix = (mean[:, :, 1 : h - 1, 2:] - mean[:, :, 1 : h - 1, : w - 2]) * 0.5
+    iy = (mean[:, :, 2:, 1 : w - 1] - mean[:, :, : h - 2, 1 : w - 1]) * 0.5
+    it = g1[:, :, 1 : h - 1, 1 : w - 1] - g0[:, :, 1 : h - 1, 1 : w - 1]
+    rows = cell_means(h - 2, FLOW_CELLS[0]).to(g0.dtype)
+    cols = cell_means(w - 2, FLOW_CELLS[1]).to(g0.dtype).t()
+
+    def cells(t):
+        return torch.matmul(torch.matmul(rows, t), cols)
+
+    sxx, syy, sxy = cells(ix * ix), cells(iy * iy), cells(ix * iy)
+    bx, by = -cells(ix * it), -cells(iy * it)
+    eps = (sxx + syy) * (FLOW_EPS_REL * 0.5) + FLOW_EPS_ABS
+    a, d = sxx + eps, syy + eps
+    det = a * d - sxy * sxy
+    return torch.cat([(d * bx - sxy * by) / det, (a * by - sxy * bx) / det], 1)
+
+
+def cell_flow(prev, nxt):
+    """fogvo_nets::cell_flow: (N, FLOW_FEATURES) features of frame pairs (N, 3, H, W)."""
+    g0, g1 = prev.mean(1, keepdim=True), nxt.mean(1, keepdim=True)
+    out = []
+    for k in range(FLOW_LEVELS):
+        if k > 0:
+            g0, g1 = F.avg_pool2d(g0, 2, 2), F.avg_pool2d(g1, 2, 2)
+        flow = level_flow(g0, g1) * ((1 << k) / FLOW_UNIT)
+        out.append(flow.clamp(-FLOW_CLAMP, FLOW_CLAMP).flatten(1))
+    return torch.cat(out, 1)
+
+
 class PoseExport(nn.Module):
     """fogvo_nets::PoseNet at test time: snippet (B, L, 3, H, W) -> poses (B, L-1, 6)."""
 
@@ -243,8 +299,12 @@ class PoseExport(nn.Module):
         ch = self.encoder.channels
         fdim, hidden = spec["feature_dim"], spec["lstm_hidden"]
         self.feature_dim = fdim
-        self.pose_scale = float(spec["pose_scale"])
-        self.fc1 = nn.Linear(ch[-1], fdim)
+        # [r, r, r, t, t, t]: rotation_scale (when set) on the rotation, pose_scale on the rest.
+        t_scale = float(spec["pose_scale"])
+        r_scale = t_scale if spec.get("rotation_scale") is None else float(spec["rotation_scale"])
+        self.register_buffer("scales", torch.tensor([r_scale] * 3 + [t_scale] * 3), persistent=False)
+        self.flow_features = bool(spec.get("flow_features", False))
+        self.fc1 = nn.Linear(ch[-1] + (FLOW_FEATURES if self.flow_features else 0), fdim)
         self.fc2 = nn.Linear(fdim, fdim)
         # lstm_layers = 0: the pose CNN (a regressor per pair, no initial-pose head, no LSTM).
         self.recurrent = spec["lstm_layers"] > 0
@@ -263,13 +323,16 @@ class PoseExport(nn.Module):
         n = l - 1
         pairs = torch.cat([snippet[:, :n], snippet[:, 1:]], 2).reshape(b * n, 6, h, w)
         pooled = F.adaptive_avg_pool2d(self.encoder(pairs)[-1], 1).flatten(1)
+        if self.flow_features:
+            flow = cell_flow(snippet[:, :n].reshape(b * n, 3, h, w), snippet[:, 1:].reshape(b * n, 3, h, w))
+            pooled = torch.cat([pooled, flow], 1)
         f = F.relu(self.fc2(F.relu(self.fc1(pooled))))
         if not self.recurrent:
-            return (self.regressor(f) * self.pose_scale).view(b, n, POSE_DOF)
-        initial = (self.init_pose(f) * self.pose_scale).view(b, n, POSE_DOF)
+            return (self.regressor(f) * self.scales).view(b, n, POSE_DOF)
+        initial = (self.init_pose(f) * self.scales).view(b, n, POSE_DOF)
         previous = torch.cat([torch.zeros_like(initial[:, :1]), initial[:, : n - 1]], 1)
         hidden, _ = self.lstm(torch.cat([f.view(b, n, self.feature_dim), previous], 2))
-        return self.regressor(hidden) * self.pose_scale
+        return self.regressor(hidden) * self.scales
 
 
 def load_by_name(module, file, what):

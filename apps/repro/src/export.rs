@@ -215,7 +215,7 @@ fn sidecar(model: &Model, run: &Path, checkpoint: &Path, length: usize) -> Resul
             file: "pose.onnx",
             input: "snippet (B, L, 3, H, W), L = snippet_length consecutive frames",
             outputs: ["poses (B, L-1, 6)"],
-            net: exportable(pose_config(cfg)?)?,
+            net: pose_config(cfg)?,
             snippet_length: length,
             training_snippet_length: cfg.data.snippet_length,
             convention: "[wx, wy, wz, tx, ty, tz] per consecutive pair (frame i, frame i+1): axis-angle \
@@ -234,18 +234,6 @@ fn sidecar(model: &Model, run: &Path, checkpoint: &Path, length: usize) -> Resul
                          optical axis, x right, y down, z forward",
         },
     })
-}
-
-/// The pose net's config, if the Python mirror of scripts/export_onnx.py builds that net.
-fn exportable(net: PoseNetConfig) -> Result<PoseNetConfig> {
-    if net.flow_features || net.rotation_scale.is_some() {
-        bail!(
-            "[model] pose_flow_features = true or rotation_scale > 0: the ONNX mirror \
-             (scripts/export_onnx.py) does not build these pose-net options yet, so this run cannot \
-             be exported"
-        );
-    }
-    Ok(net)
 }
 
 /// The probe input: `(image (2, 3, H, W), snippet (B, L, 3, H, W))`, from `images` (B = 1) or
@@ -515,7 +503,8 @@ mod tests {
     }
 
     /// Both depth modules (multi-task with the stride grid's aligned up-sampling and masks; plain with
-    /// monodepth2's nearest up-sampling and no masks) exported, then run in ONNX Runtime on frames of
+    /// monodepth2's nearest up-sampling and no masks) and both pose nets (with and without the flow
+    /// features and rotation scale) exported, then run in ONNX Runtime on frames of
     /// the world and on the random probe: every output within 1e-4 of repro's.
     #[test]
     fn exported_nets_match_repro_in_onnx_runtime() {
@@ -536,10 +525,16 @@ mod tests {
         };
         generate_world(&wc, &world, false).unwrap();
 
-        let complete = tiny("complete");
+        let mut complete = tiny("complete");
         assert_eq!(complete.model.pyramid_grid, Grid::Stride);
+        // The demo's pose net with its flow features and rotation scale, from random weights (the
+        // zero-weight regressor of `initial_pose` would hide the features from the poses).
+        assert!(complete.model.pose_flow_features && complete.model.rotation_scale == 1.0);
+        complete.recipe.initial_pose = Vec::new();
         let mut baseline = tiny("baseline");
         baseline.model.pyramid_grid = Grid::Centre;
+        baseline.model.pose_flow_features = false;
+        baseline.model.rotation_scale = 0.0;
         baseline.method.explainability_mask = false;
         let frames = world.join("sequences/01/image_2");
         for (name, cfg, images) in [

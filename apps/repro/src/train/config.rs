@@ -343,17 +343,19 @@ impl TrainConfig {
     /// data and `[experimental]` come from `self`. The five paper variants share one `[loss]` and
     /// `[recipe]` (a test checks it), so their rows differ only in their modules; the comparison
     /// presets (`sfmlearner`, `monodepth2`) bring their own losses and recipe. A variant's
-    /// `[data] stereo` (what its `[loss] stereo` needs) and the unit of its pose outputs,
-    /// `[model] pose_scale` and `rotation_scale` (they go with `[recipe] depth_unit`: the `zhan`
-    /// preset's metric depth), come from the variant too; every other shipped config has the base's.
+    /// `[data] stereo` (what its `[loss] stereo` needs) comes from the variant too, and with stereo
+    /// the unit of its pose outputs, `[model] pose_scale` and `rotation_scale` (metric: the `zhan`
+    /// preset's stereo scale); without stereo every variant keeps the base's networks as they are.
     pub fn with_variant(&self, variant: &TrainConfig) -> TrainConfig {
         let mut c = self.clone();
         c.method = variant.method;
         c.loss = variant.loss.clone();
         c.recipe = variant.recipe.clone();
         c.data.stereo = variant.data.stereo;
-        c.model.pose_scale = variant.model.pose_scale;
-        c.model.rotation_scale = variant.model.rotation_scale;
+        if variant.data.stereo {
+            c.model.pose_scale = variant.model.pose_scale;
+            c.model.rotation_scale = variant.model.rotation_scale;
+        }
         c.run.name = variant.run.name.clone();
         c
     }
