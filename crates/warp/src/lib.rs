@@ -8,6 +8,8 @@
 //! * [`backproject`], [`project`], [`pixel_to_grid`] and [`reconstruct`], the view
 //!   reconstruction of the paper's Eq. 1: `p_src ~ K T_src_tgt D_tgt(p_tgt) K^-1 p_tgt`, bilinear
 //!   sampling with border padding and `align_corners = true`.
+//! * [`rigid_flow`], [`flow_warp`] and [`end_point_error`]: the optical flow that Eq. 1 induces,
+//!   view synthesis along any flow field (GeoNet's rigid and full flows), and the flow metric.
 //! * [`PyramidGrid`]: the pixel grid of a multi-scale pyramid (area-centred or stride-sampled) with
 //!   its image downsampling, level intrinsics and upsampling, so that a level's images, `K` and a
 //!   network's coarse depth agree.
@@ -38,6 +40,7 @@ mod camera;
 pub mod cpu;
 mod depth;
 mod error;
+mod flow;
 mod intrinsics;
 mod pyramid;
 mod reconstruct;
@@ -50,6 +53,7 @@ pub use depth::{
     MAX_DEPTH, MIN_DEPTH, MeanOver, depth_to_disp, disp_to_depth, mean_normalised_depth,
 };
 pub use error::{Result, WarpError};
+pub use flow::{end_point_error, flow_warp, rigid_flow};
 pub use intrinsics::{Intrinsics, resize_intrinsics, resized_centre};
 pub use pyramid::PyramidGrid;
 pub use reconstruct::{

@@ -67,25 +67,35 @@ pub fn reconstruct(
     let k_inv = k.f_inverse()?;
     let points = backproject(&depth, &k_inv)?;
     let proj = project(&points, &k, &t)?;
-    let grid = pixel_to_grid(&proj.pixels, h, w)?;
-    let warped = src_image.f_grid_sampler(&grid, GRID_SAMPLE_BILINEAR, GRID_SAMPLE_BORDER, true)?;
-    let valid = {
-        let px = proj.pixels.detach();
-        let u = px.narrow(1, 0, 1);
-        let v = px.narrow(1, 1, 1);
-        let tol = INSIDE_TOLERANCE_PX;
-        // Image sizes are small: exact in f64.
-        let (umax, vmax) = ((w - 1) as f64 + tol, (h - 1) as f64 + tol);
-        let inside = u
-            .ge(-tol)
-            .logical_and(&u.le(umax))
-            .logical_and(&v.ge(-tol))
-            .logical_and(&v.le(vmax));
-        let front = proj.z.detach().gt(MIN_PROJECTED_DEPTH);
-        inside
-            .logical_and(&front)
-            .to_kind(src_image.kind())
-            .view([b, 1, h, w])
-    };
+    let (warped, inside) = sample_at(src_image, &proj.pixels, h, w)?;
+    let valid = inside
+        .logical_and(&proj.z.detach().gt(MIN_PROJECTED_DEPTH))
+        .to_kind(src_image.kind())
+        .view([b, 1, h, w]);
     Ok(Reconstruction { warped, valid })
+}
+
+/// Samples `src_image` (B, C, H, W) at `pixels` (B, 2, H*W) (bilinear, border padding,
+/// `align_corners = true`): the sampled image (B, C, H, W) and, without gradient, whether each pixel
+/// lies inside the image up to [`INSIDE_TOLERANCE_PX`] (bool, (B, 1, H*W)).
+pub(crate) fn sample_at(
+    src_image: &Tensor,
+    pixels: &Tensor,
+    h: i64,
+    w: i64,
+) -> Result<(Tensor, Tensor)> {
+    let grid = pixel_to_grid(pixels, h, w)?;
+    let warped = src_image.f_grid_sampler(&grid, GRID_SAMPLE_BILINEAR, GRID_SAMPLE_BORDER, true)?;
+    let px = pixels.detach();
+    let u = px.narrow(1, 0, 1);
+    let v = px.narrow(1, 1, 1);
+    let tol = INSIDE_TOLERANCE_PX;
+    // Image sizes are small: exact in f64.
+    let (umax, vmax) = ((w - 1) as f64 + tol, (h - 1) as f64 + tol);
+    let inside = u
+        .ge(-tol)
+        .logical_and(&u.le(umax))
+        .logical_and(&v.ge(-tol))
+        .logical_and(&v.le(vmax));
+    Ok((warped, inside))
 }

@@ -8,6 +8,7 @@ mod cpu;
 mod cuda;
 mod depth;
 mod errors;
+mod flow;
 mod grad;
 mod intrinsics;
 mod pyramid;
