@@ -14,6 +14,26 @@ use tch::Tensor;
 use crate::check::{floating, like};
 use crate::error::LossError;
 
+/// `flow_fw` and `flow_bw` must be (B, 2, H, W) floating flows, H, W >= 2, of one shape, dtype and
+/// device.
+pub(crate) fn check_flow_pair(
+    function: &'static str,
+    flow_fw: &Tensor,
+    flow_bw: &Tensor,
+) -> Result<(), LossError> {
+    check_flow(function, "flow_fw", flow_fw)?;
+    check_flow(function, "flow_bw", flow_bw)?;
+    if flow_bw.size() != flow_fw.size() {
+        return Err(LossError::Shape {
+            function,
+            arg: "flow_bw",
+            expected: format!("the shape of `flow_fw`, {:?}", flow_fw.size()),
+            got: flow_bw.size(),
+        });
+    }
+    like(function, "flow_bw", flow_bw, "flow_fw", flow_fw, true)
+}
+
 /// GeoNet's absolute tolerance, pixels.
 pub const GEOMETRIC_CONSISTENCY_ALPHA: f64 = 3.0;
 /// GeoNet's tolerance relative to the flow's length.
@@ -36,6 +56,10 @@ fn check_flow(function: &'static str, arg: &'static str, t: &Tensor) -> Result<(
 /// `flow_fw`; no gradient. `flow_fw` (target -> source) and `flow_bw` (source -> target) are
 /// (B, 2, H, W) flows in pixels (`[du, dv]`), same shape, dtype and device. `alpha` >= 0 pixels and
 /// `beta` >= 0 (finite).
+///
+/// The absolute tolerance is in pixels of the flows' grid: at a pyramid level `s` of GeoNet's
+/// (which compares in full-resolution pixels, `|d| 2^s < max(alpha, beta |f| 2^s)`) pass
+/// `alpha / 2^s`.
 pub fn geometric_consistency_mask(
     flow_fw: &Tensor,
     flow_bw: &Tensor,
@@ -43,17 +67,7 @@ pub fn geometric_consistency_mask(
     beta: f64,
 ) -> Result<Tensor, LossError> {
     const F: &str = "geometric_consistency_mask";
-    check_flow(F, "flow_fw", flow_fw)?;
-    check_flow(F, "flow_bw", flow_bw)?;
-    if flow_bw.size() != flow_fw.size() {
-        return Err(LossError::Shape {
-            function: F,
-            arg: "flow_bw",
-            expected: format!("the shape of `flow_fw`, {:?}", flow_fw.size()),
-            got: flow_bw.size(),
-        });
-    }
-    like(F, "flow_bw", flow_bw, "flow_fw", flow_fw, true)?;
+    check_flow_pair(F, flow_fw, flow_bw)?;
     for (name, v) in [("alpha", alpha), ("beta", beta)] {
         if !(v.is_finite() && v >= 0.0) {
             return Err(LossError::Parameter {
@@ -64,35 +78,32 @@ pub fn geometric_consistency_mask(
             });
         }
     }
+    let (diff, inside) = forward_backward_difference(F, flow_fw, flow_bw)?;
     Ok(tch::no_grad(|| {
-        let s = flow_fw.size();
-        let (h, w) = (s[2], s[3]);
-        let opts = (flow_fw.kind(), flow_fw.device());
-        let u = Tensor::arange(w, opts)
-            .view([1, 1, w])
-            .expand([s[0], h, w], false);
-        let v = Tensor::arange(h, opts)
-            .view([1, h, 1])
-            .expand([s[0], h, w], false);
-        let tu = &u + flow_fw.select(1, 0);
-        let tv = &v + flow_fw.select(1, 1);
-        let inside = tu.ge(0.0) * tu.le((w - 1) as f64) * tv.ge(0.0) * tv.le((h - 1) as f64);
-        // Normalised coordinates for grid_sample (align_corners = true): x = 2 u / (W - 1) - 1.
-        let gx = &tu * (2.0 / (w - 1) as f64) - 1.0;
-        let gy = &tv * (2.0 / (h - 1) as f64) - 1.0;
-        let grid = Tensor::stack(&[gx, gy], 3);
-        let bw_at = flow_bw.grid_sampler(&grid, 0, 1, true);
-        let diff = (flow_fw + bw_at)
+        let kind = flow_fw.kind();
+        let diff = diff
             .square()
-            .sum_dim_intlist(Some(&[1i64][..]), false, flow_fw.kind())
+            .sum_dim_intlist(Some(&[1i64][..]), true, kind)
             .sqrt();
         let len = flow_fw
             .square()
-            .sum_dim_intlist(Some(&[1i64][..]), false, flow_fw.kind())
+            .sum_dim_intlist(Some(&[1i64][..]), true, kind)
             .sqrt();
         let tol = (len * beta).clamp_min(alpha);
-        (diff.lt_tensor(&tol) * inside)
-            .unsqueeze(1)
-            .to_kind(flow_fw.kind())
+        (diff.lt_tensor(&tol) * inside).to_kind(kind)
     }))
+}
+
+/// `f_fw(p) + f_bw<p + f_fw(p)>` (B, 2, H, W), differentiable w.r.t. both flows, and where
+/// `p + f_fw(p)` lies inside the image (B, 1, H, W, no gradient): the backward flow sampled along
+/// the forward one with fogvo-warp's [`fogvo_warp::flow_warp`] (bilinear, border padding).
+/// Arguments checked by the caller.
+pub(crate) fn forward_backward_difference(
+    function: &'static str,
+    flow_fw: &Tensor,
+    flow_bw: &Tensor,
+) -> Result<(Tensor, Tensor), LossError> {
+    let at = fogvo_warp::flow_warp(flow_bw, flow_fw)
+        .map_err(|source| LossError::Warp { function, source })?;
+    Ok((flow_fw + at.warped, at.valid))
 }

@@ -77,6 +77,15 @@ pub enum LossError {
         #[source]
         source: TchError,
     },
+    /// A fogvo-warp function (the flow warp) rejected its input.
+    #[error("{function}: {source}")]
+    Warp {
+        /// The loss function that called it.
+        function: &'static str,
+        /// fogvo-warp's error.
+        #[source]
+        source: fogvo_warp::WarpError,
+    },
     /// libtorch reported an error (e.g. while reading a value back).
     #[error("{function}: libtorch error: {source}")]
     Torch {

@@ -18,6 +18,7 @@
 //! | Vid2Depth's 3D alignment (for the comparison preset) | [`icp`], [`icp_loss`] | [`IcpLoss`] |
 //! | Zhan et al.'s deep feature reconstruction (for the comparison preset) | [`feature_reconstruction_loss`] | [`FeatureReconstructionLoss`] |
 //! | GeoNet's forward-backward check (for the comparison preset) | [`geometric_consistency_mask`] | - |
+//! | GeoNet's second stage: full-flow warp, flow smoothness, consistency | [`flow_warp_loss`], [`flow_smoothness`], [`flow_consistency_loss`] | [`FlowLoss`] |
 //! | Eq. 13 total | [`total_loss`] | [`LossWeights`], [`LossTerms`], [`TotalLoss`] |
 //!
 //! ```
@@ -49,6 +50,7 @@ mod consistency;
 mod cycle;
 mod error;
 mod feature;
+mod flow;
 mod gan;
 mod gradient;
 mod icp;
@@ -66,6 +68,10 @@ pub use consistency::{
 pub use cycle::{POSE_DIM, PoseCycleLoss, pose_cycle_loss};
 pub use error::LossError;
 pub use feature::{FeatureReconstructionLoss, feature_reconstruction_loss};
+pub use flow::{
+    FLOW_CONSISTENCY_WEIGHT, FLOW_SMOOTHNESS_WEIGHT, FLOW_WARP_WEIGHT, FlowLoss, FlowLossTerms,
+    flow_consistency_loss, flow_smoothness, flow_warp_loss,
+};
 pub use gan::{
     LSGAN_FAKE_LABEL, LSGAN_REAL_LABEL, LsganLoss, lsgan_discriminator_loss, lsgan_generator_loss,
 };

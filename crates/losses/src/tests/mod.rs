@@ -4,6 +4,7 @@ mod consistency;
 mod cycle;
 mod device;
 mod feature;
+mod flow;
 mod gan;
 mod golden;
 mod gradcheck;
