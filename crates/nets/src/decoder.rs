@@ -187,6 +187,20 @@ impl Decoder {
         })
     }
 
+    /// Sets every head's weight and bias to zero (no gradient recorded): each output starts at
+    /// `sigmoid(0) = 1/2` everywhere, while the heads still receive gradients.
+    pub(crate) fn zero_heads(&self) -> Result<()> {
+        tch::no_grad(|| -> Result<()> {
+            for head in &self.heads {
+                let _w = head.weight.shallow_clone().f_zero_()?;
+                if let Some(b) = &head.bias {
+                    let _b = b.shallow_clone().f_zero_()?;
+                }
+            }
+            Ok(())
+        })
+    }
+
     /// The configuration it was built with.
     pub fn config(&self) -> &DecoderConfig {
         &self.config

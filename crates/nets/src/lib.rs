@@ -7,6 +7,7 @@
 //!   [`ClearImageNet`] (the haze-free image);
 //! - [`PoseNet`] (ResNet-18 on pairs + BiLSTM, poses and explainability masks), optionally reading
 //!   [`cell_flow`]'s parameter-free coarse optical-flow features of each pair;
+//! - [`ResFlowNet`] (GeoNet's residual flow on top of the rigid flow, for the comparison preset);
 //! - [`Discriminator`] (LSGAN, GANVO-style) and [`Vgg16Features`] (frozen, for the perceptual loss,
 //!   implementing [`fogvo_losses::FeatureExtractor`]);
 //! - [`weights`]: safetensors load/save with a missing/unexpected report.
@@ -35,6 +36,7 @@ mod layers;
 mod lstm;
 mod motion;
 mod pose;
+mod resflow;
 mod resnet;
 mod vgg;
 pub mod weights;
@@ -61,6 +63,10 @@ pub use motion::{
 pub use pose::{
     DEFAULT_DROPOUT, DEFAULT_LSTM_HIDDEN, DEFAULT_LSTM_LAYERS, POSE_DOF, POSE_SCALE, PoseNet,
     PoseNetConfig, PoseOutput,
+};
+pub use resflow::{
+    FLOW_CHANNELS, RESFLOW_IN_FRAMES, RESFLOW_INPUT_CHANNELS, RESIDUAL_FLOW_SCALE, ResFlowInput,
+    ResFlowNet, ResFlowNetConfig,
 };
 pub use resnet::{
     ENCODER_STRIDE, EncoderConfig, IMAGENET_MEAN, IMAGENET_STD, NUM_FEATURES, ResNetEncoder,

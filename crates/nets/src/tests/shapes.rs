@@ -566,3 +566,76 @@ fn configs_read_from_toml_with_defaults() {
         "unknown fields are rejected"
     );
 }
+
+#[test]
+fn resflow_net_starts_at_zero_residual_and_learns_a_signed_bounded_one() {
+    use crate::{RESIDUAL_FLOW_SCALE, ResFlowInput, ResFlowNet, ResFlowNetConfig};
+    let vs = VarStore::new(Device::Cpu);
+    let cfg = ResFlowNetConfig {
+        encoder: EncoderConfig::tiny(),
+        decoder: DecoderConfig::tiny(),
+    };
+    let net = ResFlowNet::new(&vs.root(), &cfg).unwrap();
+    let (b, h, w) = (2, 64, 96);
+    let (t, s, r) = (images(b, 3, h, w), images(b, 3, h, w), images(b, 3, h, w));
+    let flow = images(b, 2, h, w) * 4.0 - 2.0;
+    let err = images(b, 1, h, w);
+    let input = ResFlowInput {
+        target: &t,
+        source: &s,
+        rigid_warp: &r,
+        rigid_flow: &flow,
+        rigid_error: &err,
+    };
+    let out = net.forward_t(&input, true).unwrap();
+    assert_pyramid(&out, b, 2, h, w);
+    // Zero heads: exactly zero residual before training, yet the heads get a gradient.
+    for o in &out {
+        assert_eq!(o.abs().max().double_value(&[]), 0.0);
+    }
+    let loss = (&out[0] - 1.0).square().mean(Kind::Float);
+    loss.backward();
+    let head = vs
+        .variables()
+        .into_iter()
+        .find(|(n, _)| n == "decoder.head_0.weight")
+        .unwrap()
+        .1;
+    assert!(head.grad().abs().sum(Kind::Float).double_value(&[]) > 0.0);
+    // The first convolution reads 12 channels; a random head gives residuals of both signs,
+    // bounded by a tenth of each scale's size.
+    let conv1 = vs
+        .variables()
+        .into_iter()
+        .find(|(n, _)| n == "encoder.conv1.weight")
+        .unwrap()
+        .1;
+    assert_eq!(conv1.size()[1], 12);
+    tch::no_grad(|| {
+        for (n, mut v) in vs.variables() {
+            if n.contains("head_") {
+                let _ = v.copy_(&(Tensor::randn(v.size(), (Kind::Float, Device::Cpu)) * 3.0));
+            }
+        }
+    });
+    let out = net.forward_t(&input, false).unwrap();
+    for (k, o) in out.iter().enumerate() {
+        let ws = (w >> k) as f64;
+        let u = o.select(1, 0);
+        assert!(u.max().double_value(&[]) > 0.0 && u.min().double_value(&[]) < 0.0);
+        assert!(u.abs().max().double_value(&[]) <= RESIDUAL_FLOW_SCALE * ws + 1e-4);
+    }
+    // Inputs of the wrong size are typed errors.
+    let small = images(b, 2, h, w / 2);
+    let bad = ResFlowInput {
+        rigid_flow: &small,
+        ..input
+    };
+    assert!(matches!(
+        net.forward_t(&bad, false),
+        Err(crate::NetsError::Shape {
+            arg: "rigid_flow",
+            ..
+        })
+    ));
+}
