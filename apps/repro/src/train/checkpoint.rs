@@ -2,7 +2,7 @@
 //!
 //! ```text
 //! checkpoints/step-00000500/<net>.safetensors      one file per network (VarStore, all variables incl. BN stats)
-//! checkpoints/step-00000500/adam_<opt>.safetensors Adam moments m and v (named m/<var>, v/<var>)
+//! checkpoints/step-00000500/adam_<opt>.safetensors Adam moments m and v (named m/<var>, v/<var>): g, d, f (flow)
 //! checkpoints/step-00000500/state.json             step, optimiser steps and hyper-parameters, RNG state, losses
 //! checkpoints/latest.json                          {"step": 500, "dir": "step-00000500"}
 //! ```
@@ -56,6 +56,10 @@ pub struct TrainState {
     pub adam_g: AdamState,
     /// Discriminator optimiser (absent when the variant has no discriminator).
     pub adam_d: Option<AdamState>,
+    /// Flow-net optimiser of GeoNet's second stage (absent without `[flow]`, and in checkpoints
+    /// written before the key existed).
+    #[serde(default)]
+    pub adam_f: Option<AdamState>,
     /// RNG state.
     pub rng: RngState,
     /// Networks saved, in order.
@@ -71,13 +75,22 @@ fn step_dir_name(step: u64) -> String {
     format!("step-{step:08}")
 }
 
-/// Saves a checkpoint of `nets` and both optimisers; returns its folder.
+/// The optimisers of a checkpoint: generator, discriminator, flow net.
+pub struct Optimisers<'a> {
+    /// Generator (depth, pose, clear-image nets).
+    pub g: &'a Adam,
+    /// Discriminator.
+    pub d: Option<&'a Adam>,
+    /// Flow net (GeoNet's second stage).
+    pub f: Option<&'a Adam>,
+}
+
+/// Saves a checkpoint of `nets` and the optimisers; returns its folder.
 pub fn save(
     ckpt_root: &Path,
     state: &TrainState,
     nets: &[(&str, &VarStore)],
-    adam_g: &Adam,
-    adam_d: Option<&Adam>,
+    adam: &Optimisers<'_>,
 ) -> Result<PathBuf> {
     fs::create_dir_all(ckpt_root).with_context(|| format!("creating {}", ckpt_root.display()))?;
     crate::fsutil::remove_stale_temps(ckpt_root)?;
@@ -94,9 +107,13 @@ pub fn save(
     }
     crate::fsutil::fault_point("ckpt.nets");
     let mut state = state.clone();
-    state.adam_g = adam_g.save(&tmp.join("adam_g.safetensors"))?;
-    state.adam_d = match adam_d {
+    state.adam_g = adam.g.save(&tmp.join("adam_g.safetensors"))?;
+    state.adam_d = match adam.d {
         Some(a) => Some(a.save(&tmp.join("adam_d.safetensors"))?),
+        None => None,
+    };
+    state.adam_f = match adam.f {
+        Some(a) => Some(a.save(&tmp.join("adam_f.safetensors"))?),
         None => None,
     };
     state.nets = nets.iter().map(|(n, _)| n.to_string()).collect();

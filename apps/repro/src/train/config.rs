@@ -36,6 +36,64 @@ pub struct TrainConfig {
     /// Switches kept from earlier investigations, one value in every shipped config.
     #[serde(default)]
     pub experimental: ExperimentalConfig,
+    /// GeoNet's second stage (ResFlowNet after the rigid training); absent or `steps = 0`: off.
+    #[serde(default)]
+    pub flow: FlowConfig,
+}
+
+/// `[flow]`: GeoNet's second stage (the `geonet` preset, docs/METHOD.md "Comparison presets"). After
+/// the `run.steps` steps of the rigid training (stage 1), `steps` more train ResFlowNet alone, with
+/// the depth and pose nets frozen (evaluation mode, no gradient), on the full-flow warp loss, the
+/// edge-aware flow smoothness and the forward-backward consistency loss
+/// (`fogvo_losses::FlowLoss`), with its own Adam at the constant rate `lr`. Every default except
+/// `steps` is GeoNet's; `steps = 0` (the default) builds no flow net, so a config without the
+/// section trains exactly as before.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FlowConfig {
+    /// Stage-2 steps after `run.steps` (0 = no second stage).
+    pub steps: u64,
+    /// Learning rate of the flow net's Adam (GeoNet: 2e-4), constant.
+    pub lr: f64,
+    /// ResNet depth of ResFlowNet's encoder (GeoNet: 50); width and decoder channels are `[model]`'s.
+    pub layers: usize,
+    /// lambda_fw of the full-flow warp loss (GeoNet: 1.0).
+    pub warp: f64,
+    /// lambda_fs of the flow smoothness (GeoNet: 0.2).
+    pub smoothness: f64,
+    /// lambda_gc of the consistency loss (GeoNet: 0.2); 0 also drops the occlusion masks of the warp loss.
+    pub consistency: f64,
+    /// Absolute tolerance of the consistency check in input pixels (GeoNet: 3).
+    pub consistency_alpha: f64,
+    /// Relative tolerance of the consistency check (GeoNet: 0.05).
+    pub consistency_beta: f64,
+    /// Fixed snippets of the first test sequence on which the learning curve (`[run] eval_every`)
+    /// logs the end-point error of the rigid and the full flow against the ground-truth rigid flow
+    /// (0 = not measured).
+    pub epe_snippets: usize,
+}
+
+impl Default for FlowConfig {
+    fn default() -> Self {
+        Self {
+            steps: 0,
+            lr: 2e-4,
+            layers: 18,
+            warp: fogvo_losses::FLOW_WARP_WEIGHT,
+            smoothness: fogvo_losses::FLOW_SMOOTHNESS_WEIGHT,
+            consistency: fogvo_losses::FLOW_CONSISTENCY_WEIGHT,
+            consistency_alpha: fogvo_losses::GEOMETRIC_CONSISTENCY_ALPHA,
+            consistency_beta: fogvo_losses::GEOMETRIC_CONSISTENCY_BETA,
+            epe_snippets: 4,
+        }
+    }
+}
+
+impl FlowConfig {
+    /// Whether the second stage runs (and the flow net exists).
+    pub fn enabled(&self) -> bool {
+        self.steps > 0
+    }
 }
 
 /// Run control.
@@ -355,7 +413,13 @@ impl TrainConfig {
         c.model.pose_scale = variant.model.pose_scale;
         c.model.rotation_scale = variant.model.rotation_scale;
         c.run.name = variant.run.name.clone();
+        c.flow = variant.flow.clone();
         c
+    }
+
+    /// Steps of the whole run: `run.steps` of stage 1 plus `[flow] steps` of stage 2.
+    pub fn total_steps(&self) -> u64 {
+        self.run.steps + self.flow.steps
     }
 
     /// Parses a TOML string and validates it.
@@ -468,7 +532,8 @@ impl TrainConfig {
         const UNIT_OPEN: Range = (|v| (0.0..1.0).contains(&v), "in [0, 1)");
         const UNIT_CLOSED: Range = (|v| (0.0..=1.0).contains(&v), "in [0, 1]");
         const UNIT_LEFT_OPEN: Range = (|v| v > 0.0 && v <= 1.0, "in (0, 1]");
-        let checks: [(&str, f64, Range); 28] = [
+        let f = &self.flow;
+        let checks: [(&str, f64, Range); 34] = [
             ("optim.lr", o.lr, POSITIVE),
             ("optim.disc_lr", o.disc_lr, POSITIVE),
             ("optim.beta1", o.beta1, UNIT_OPEN),
@@ -497,6 +562,12 @@ impl TrainConfig {
             ("model.dropout", m.dropout, UNIT_OPEN),
             ("haze.omega", h.omega, UNIT_LEFT_OPEN),
             ("haze.guided_eps", h.guided_eps, POSITIVE),
+            ("flow.lr", f.lr, POSITIVE),
+            ("flow.warp", f.warp, NON_NEGATIVE),
+            ("flow.smoothness", f.smoothness, NON_NEGATIVE),
+            ("flow.consistency", f.consistency, NON_NEGATIVE),
+            ("flow.consistency_alpha", f.consistency_alpha, NON_NEGATIVE),
+            ("flow.consistency_beta", f.consistency_beta, NON_NEGATIVE),
         ];
         for (key, v, (inside, range)) in checks {
             if !inside(v) {
@@ -534,6 +605,16 @@ impl TrainConfig {
                 l.stereo,
                 self.recipe.depth_unit
             );
+        }
+        if f.enabled() {
+            if ![18, 34, 50].contains(&f.layers) {
+                bail!("flow.layers must be 18, 34 or 50, got {}", f.layers);
+            }
+            if self.recipe.full_resolution_scales {
+                bail!(
+                    "[flow] steps > 0: the flow losses run at each scale's own size, set recipe.full_resolution_scales = false"
+                );
+            }
         }
         if !(1..=4).contains(&m.scales) {
             bail!("model.scales must be in 1..=4, got {}", m.scales);

@@ -11,19 +11,21 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use nalgebra::Matrix4;
 use serde_json::json;
-use tch::{Device, Tensor};
+use tch::{Device, Kind, Tensor};
 
 use fogvo_metrics::depth::{Crop, DepthEvalConfig, DepthMap, depth_errors, read_depth_png};
 use fogvo_metrics::poses::{read_kitti_poses, read_times};
 use fogvo_metrics::snippets::{Snippet, sfmlearner_gt_snippets, snippet_ate};
-use fogvo_warp::cpu as wcpu;
+use fogvo_warp::{cpu as wcpu, end_point_error, flow_warp, rigid_flow};
 
 use super::config::TrainConfig;
-use super::model::InferenceNets;
-use crate::eval::seq::SequenceFiles;
+use super::cycle::{Arrangement, Batch};
+use super::flow::flow_forward;
+use super::model::{InferenceNets, Networks};
+use crate::eval::seq::{SequenceFiles, load_image};
 use crate::eval::{
-    Model, SNIPPET_LENGTH, integrate, load_frames, mean_training_motion, row_mean_prior, tum_of,
-    window_start,
+    Model, SNIPPET_LENGTH, integrate, load_frames, mean_training_motion, row_mean_prior,
+    sequence_k, tum_of, window_start,
 };
 use crate::plots::{Series, line_plot};
 
@@ -64,6 +66,29 @@ impl CurvePoint {
 pub struct CurveData {
     subsets: Vec<Subset>,
     depth_cfg: DepthEvalConfig,
+}
+
+/// The flow diagnostic of GeoNet's second stage: `[flow] epe_snippets` snippets of the first test
+/// sequence, evenly spaced over its first `[run] eval_frames` frames, with
+/// the ground-truth rigid flow of every forward (target -> source) pair of the `[recipe] target`
+/// arrangement: `rigid_flow(D_gt, inv(P_src) P_tgt, K)` from the world's depth and camera poses, in
+/// the order of [`super::flow::flow_forward`]'s forward rows.
+pub struct FlowProbe {
+    frames: Tensor,
+    k: Tensor,
+    gt: Tensor,
+    /// Pixels with a ground-truth depth whose flow stays inside the image.
+    valid: Tensor,
+}
+
+/// The end-point errors (px, mean over the probe's valid pixels at the input resolution) of the
+/// rigid and the full flow.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FlowEpe {
+    /// The depth and pose nets' rigid flow.
+    pub rigid: f64,
+    /// Rigid plus ResFlowNet's residual.
+    pub full: f64,
 }
 
 impl CurveData {
@@ -196,6 +221,130 @@ impl CurveData {
         Ok(CurvePoint {
             abs_rel: mean(&abs_rel),
             ate,
+        })
+    }
+}
+
+impl FlowProbe {
+    /// Loads the probe of `cfg` from `root`; `None` without a second stage or with
+    /// `epe_snippets = 0`.
+    pub fn load(cfg: &TrainConfig, root: &Path) -> Result<Option<Self>> {
+        if !cfg.flow.enabled() || cfg.flow.epe_snippets == 0 {
+            return Ok(None);
+        }
+        let (h, w) = (cfg.data.height as i64, cfg.data.width as i64);
+        let l = cfg.data.snippet_length;
+        let name = cfg
+            .data
+            .test_sequences
+            .first()
+            .context("flow diagnostic: no test sequence")?;
+        let seq = SequenceFiles::open(root, name, &cfg.data.camera)?;
+        let n = match cfg.run.eval_frames {
+            0 => seq.images.len(),
+            m => m.min(seq.images.len()),
+        };
+        if n < l {
+            bail!("flow diagnostic: sequence {name} has {n} frames, fewer than {l}");
+        }
+        let (Some(poses), Some(depth_dir)) = (&seq.poses, &seq.depth_dir) else {
+            bail!("flow diagnostic: sequence {name} needs poses and depth/");
+        };
+        let poses: Vec<Matrix4<f64>> = read_kitti_poses(poses)?
+            .entries
+            .iter()
+            .map(|e| e.pose)
+            .collect();
+        let k = sequence_k(
+            root,
+            name,
+            &cfg.data.camera,
+            &seq.images[0],
+            h as usize,
+            w as usize,
+        )?;
+        let count = cfg.flow.epe_snippets.min(n - l + 1);
+        // Evenly spaced, the first and the last snippet of the subset included.
+        let span = (count - 1).max(1);
+        let starts: Vec<usize> = (0..count).map(|i| i * (n - l) / span).collect();
+        let arr = Arrangement::new(cfg.recipe.target, l as i64);
+        let (mut depth, mut motion) = (Vec::new(), Vec::new());
+        for &(src, _) in &arr.sources {
+            for &s0 in &starts {
+                for i in 0..arr.count {
+                    let tgt = s0 + (arr.first + i) as usize;
+                    let src = s0 + (src + i) as usize;
+                    let file = depth_dir.join(seq.images[tgt].file_name().context("frame name")?);
+                    let d = read_depth_png(&file)?;
+                    let t = Tensor::from_slice(d.data())
+                        .view([1, 1, d.height() as i64, d.width() as i64])
+                        .upsample_nearest2d([h, w], None, None);
+                    depth.push(t);
+                    let (pt, ps) = (poses.get(tgt), poses.get(src));
+                    let (Some(pt), Some(ps)) = (pt, ps) else {
+                        bail!(
+                            "flow diagnostic: sequence {name} has no pose for frame {tgt} or {src}"
+                        );
+                    };
+                    let m = wcpu::invert(ps) * pt;
+                    let v: Vec<f32> = m.transpose().as_slice().iter().map(|&x| x as f32).collect();
+                    motion.push(Tensor::from_slice(&v).view([1, 4, 4]));
+                }
+            }
+        }
+        let depth = Tensor::cat(&depth, 0);
+        let p = depth.size()[0];
+        let motion = Tensor::cat(&motion, 0);
+        let k_p = k.unsqueeze(0).expand([p, 3, 3], false).contiguous();
+        let gt = rigid_flow(&depth.clamp_min(1e-3), &motion, &k_p)?;
+        let inside = flow_warp(&depth, &gt)?.valid;
+        let valid = inside * depth.gt(0.0).to_kind(Kind::Float);
+        let mut snippets = Vec::with_capacity(starts.len());
+        for &s0 in &starts {
+            let frames: Vec<Tensor> = seq.images[s0..s0 + l]
+                .iter()
+                .map(|f| load_image(f, h as usize, w as usize))
+                .collect::<Result<_>>()?;
+            snippets.push(Tensor::stack(&frames, 0));
+        }
+        let frames = Tensor::stack(&snippets, 0);
+        let kb = k
+            .unsqueeze(0)
+            .expand([starts.len() as i64, 3, 3], false)
+            .contiguous();
+        Ok(Some(Self {
+            frames,
+            k: kb,
+            gt,
+            valid,
+        }))
+    }
+
+    /// The flow diagnostic of `nets` (evaluation mode, no gradient), when the run has a flow net.
+    pub fn measure(&self, cfg: &TrainConfig, nets: &Networks) -> Result<Option<FlowEpe>> {
+        let probe = self;
+        let Some((vs, net)) = &nets.flow else {
+            return Ok(None);
+        };
+        let device = vs.device();
+        let batch = Batch {
+            frames: probe.frames.to_device(device),
+            k: probe.k.to_device(device),
+            gt_poses: None,
+            right_frames: None,
+            baselines: None,
+        };
+        tch::no_grad(|| {
+            let scales = flow_forward(cfg, nets, net, &batch, false)?;
+            let p = scales[0].pairs();
+            let epe = |f: &Tensor| -> Result<f64> {
+                let f = f.narrow(0, 0, p).to_device(Device::Cpu);
+                Ok(end_point_error(&f, &probe.gt, Some(&probe.valid))?.double_value(&[]))
+            };
+            Ok(Some(FlowEpe {
+                rigid: epe(&scales[0].rigid)?,
+                full: epe(&scales[0].full)?,
+            }))
         })
     }
 }

@@ -131,19 +131,19 @@ pub fn check_finite(name: &str, value: f64, step: u64) -> Result<(), NonFinite> 
 }
 
 /// Which frames a half reconstructs from which, for snippets of `l` frames (`[recipe] target`).
-struct Arrangement {
+pub(crate) struct Arrangement {
     /// First target frame of each snippet, and the number of targets.
-    first: i64,
-    count: i64,
+    pub(crate) first: i64,
+    pub(crate) count: i64,
     /// Each source view: its first frame, and whether the pair poses relating it to the target
     /// (pairs `first.min(source)..`) are inverted (a source before its target).
-    sources: Vec<(i64, bool)>,
+    pub(crate) sources: Vec<(i64, bool)>,
     /// The view whose reconstruction the discriminator judges and the backward half takes as Î_pre.
     synth: usize,
 }
 
 impl Arrangement {
-    fn new(target: Target, l: i64) -> Self {
+    pub(crate) fn new(target: Target, l: i64) -> Self {
         match target {
             // Every pair (i, i+1): I_pre = frame i from I_cur = frame i+1, T_cur_pre = T(p_i).
             Target::Pair => Arrangement {
@@ -230,7 +230,7 @@ fn forward_half(
 }
 
 /// `T_src_tgt` (B count, 4, 4) of each source view of `arr`, from the pair transforms (B, L-1, 4, 4).
-fn source_transforms(arr: &Arrangement, t_pairs: &Tensor) -> Result<Vec<Tensor>> {
+pub(crate) fn source_transforms(arr: &Arrangement, t_pairs: &Tensor) -> Result<Vec<Tensor>> {
     arr.sources
         .iter()
         .map(|&(src, inverse)| {

@@ -10,6 +10,7 @@ pub mod curve;
 pub mod cycle;
 pub mod data;
 pub mod extras;
+pub mod flow;
 pub mod half;
 pub mod levels;
 pub mod model;
@@ -19,7 +20,7 @@ pub mod rundir;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use serde_json::json;
 use tch::Device;
@@ -28,7 +29,7 @@ use adam::{Adam, AdamParams};
 use checkpoint::{FORMAT, RngState, TrainState};
 use config::TrainConfig;
 use cycle::{Batch, ModuleCalls, Sample, StepLosses, train_step};
-use model::{DISC, Networks};
+use model::{DISC, FLOW, Networks};
 use rundir::{JsonlLog, RunDir, write_atomic};
 
 /// The loss terms shown in the progress bar.
@@ -63,6 +64,8 @@ pub struct Trainer {
     pub adam_g: Adam,
     /// Discriminator optimiser.
     pub adam_d: Option<Adam>,
+    /// Flow-net optimiser (GeoNet's second stage, `[flow] steps > 0`).
+    pub adam_f: Option<Adam>,
     /// Steps completed.
     pub step: u64,
     /// Module-call counters (tests).
@@ -101,17 +104,31 @@ impl Trainer {
             )?),
             None => None,
         };
+        let adam_f = match &nets.flow {
+            Some((vs, _)) => Some(Adam::new(
+                adam_params(cfg, cfg.flow.lr),
+                Adam::collect(&[(FLOW, vs)]),
+            )?),
+            None => None,
+        };
         Ok(Self {
             cfg: cfg.clone(),
             nets,
             adam_g,
             adam_d,
+            adam_f,
             step: 0,
             calls: ModuleCalls::default(),
         })
     }
 
-    /// One optimisation step on `batch`.
+    /// Whether the next step is one of GeoNet's second stage (`[flow]`, after `run.steps`).
+    pub fn in_flow_stage(&self) -> bool {
+        self.adam_f.is_some() && self.step >= self.cfg.run.steps
+    }
+
+    /// One optimisation step on `batch`: the configured method during `run.steps`, then
+    /// GeoNet's second stage ([`flow::train_step`]) for `[flow] steps`.
     /// The batch is moved to the networks' device first (the loader builds CPU tensors).
     pub fn train_step(&mut self, batch: &Batch) -> Result<(StepLosses, Sample)> {
         tch::manual_seed(step_seed(self.cfg.run.seed, self.step));
@@ -123,6 +140,15 @@ impl Trainer {
             right_frames: batch.right_frames.as_ref().map(|r| r.to_device(device)),
             baselines: batch.baselines.as_ref().map(|b| b.to_device(device)),
         };
+        if self.in_flow_stage() {
+            let adam_f = self.adam_f.as_mut().context("the flow optimiser")?;
+            adam_f.set_lr(self.cfg.flow.lr);
+            let mut out = flow::train_step(&self.cfg, &self.nets, adam_f, &batch, self.step)?;
+            out.0.values.insert("lr".to_string(), self.cfg.flow.lr);
+            out.0.values.insert("stage".to_string(), 2.0);
+            self.step += 1;
+            return Ok(out);
+        }
         let factor = self.cfg.optim.lr_factor(self.step, self.cfg.run.steps);
         self.adam_g.set_lr(self.cfg.optim.lr * factor);
         if let Some(d) = self.adam_d.as_mut() {
@@ -156,6 +182,7 @@ impl Trainer {
                 names: vec![],
             },
             adam_d: None,
+            adam_f: None,
             rng: RngState {
                 seed: self.cfg.run.seed,
                 next_step: self.step,
@@ -163,13 +190,12 @@ impl Trainer {
             nets: vec![],
             last_losses: serde_json::to_value(&last.values)?,
         };
-        checkpoint::save(
-            ckpt_root,
-            &state,
-            &self.nets.all_stores(),
-            &self.adam_g,
-            self.adam_d.as_ref(),
-        )
+        let adam = checkpoint::Optimisers {
+            g: &self.adam_g,
+            d: self.adam_d.as_ref(),
+            f: self.adam_f.as_ref(),
+        };
+        checkpoint::save(ckpt_root, &state, &self.nets.all_stores(), &adam)
     }
 
     /// Restores the latest checkpoint under `ckpt_root`; returns its step, or `None` when there is none.
@@ -189,6 +215,20 @@ impl Trainer {
         checkpoint::load_adam(&dir, "g", &state.adam_g, &mut self.adam_g)?;
         if let (Some(a), Some(s)) = (self.adam_d.as_mut(), state.adam_d.as_ref()) {
             checkpoint::load_adam(&dir, "d", s, a)?;
+        }
+        // A rigid-stage checkpoint written without `[flow]` may start the second stage: the flow
+        // net and its optimiser then start fresh (the net from its seeded initialisation).
+        let flow_loaded = self.nets.load_flow(&dir)?;
+        if let Some(a) = self.adam_f.as_mut() {
+            match (&state.adam_f, flow_loaded) {
+                (Some(s), true) => checkpoint::load_adam(&dir, "f", s, a)?,
+                _ if state.step <= self.cfg.run.steps => {}
+                _ => anyhow::bail!(
+                    "{} is a checkpoint of step {} of the second stage but lacks the flow net or its optimiser",
+                    dir.display(),
+                    state.step
+                ),
+            }
         }
         self.step = state.step;
         Ok(Some(state.step))
@@ -318,6 +358,42 @@ impl Curve {
     }
 }
 
+/// A run may gain or lengthen its second stage on `--resume` (GeoNet trains ResFlowNet from a
+/// finished rigid run), but not change the second stage it already trained with.
+fn flow_resumable(previous: &config::FlowConfig, now: &config::FlowConfig) -> bool {
+    let mut same_length = previous.clone();
+    same_length.steps = now.steps;
+    !previous.enabled() || same_length == *now
+}
+
+/// Logs the flow diagnostic (`"event": "flow_epe"`, the end-point errors of the rigid and the full
+/// flow on the probe's fixed test pairs) at the stage boundary, every `[run] eval_every` steps of the
+/// second stage and at the end.
+fn maybe_flow_epe(
+    probe: Option<&curve::FlowProbe>,
+    trainer: &Trainer,
+    log: &mut JsonlLog,
+    last: bool,
+) -> Result<()> {
+    let Some(probe) = probe else {
+        return Ok(());
+    };
+    let (cfg, step) = (&trainer.cfg, trainer.step);
+    let every = cfg.run.eval_every;
+    let periodic = every > 0 && step > cfg.run.steps && step % every == 0;
+    if !(last || step == cfg.run.steps || periodic) {
+        return Ok(());
+    }
+    let t = Instant::now();
+    if let Some(e) = probe.measure(cfg, &trainer.nets)? {
+        log.write(
+            &json!({"event": "flow_epe", "step": step, "rigid": e.rigid, "full": e.full,
+            "seconds": t.elapsed().as_secs_f64()}),
+        )?;
+    }
+    Ok(())
+}
+
 /// Refuses `--resume` into a run folder whose config trained something else.
 fn check_resumable(rd: &RunDir, cfg: &TrainConfig) -> Result<()> {
     if !rd.config().is_file() {
@@ -329,9 +405,10 @@ fn check_resumable(rd: &RunDir, cfg: &TrainConfig) -> Result<()> {
         || previous.loss != cfg.loss
         || previous.recipe != cfg.recipe
         || previous.experimental != cfg.experimental
+        || !flow_resumable(&previous.flow, &cfg.flow)
     {
         anyhow::bail!(
-            "--resume: {} was trained with a different method/model/loss/recipe config",
+            "--resume: {} was trained with a different method/model/loss/recipe/flow config",
             rd.config().display()
         );
     }
@@ -340,7 +417,7 @@ fn check_resumable(rd: &RunDir, cfg: &TrainConfig) -> Result<()> {
 
 /// The progress bar of a run (hidden with `--quiet`).
 fn progress_bar(cfg: &TrainConfig, start: u64, quiet: bool) -> ProgressBar {
-    let bar = ProgressBar::new(cfg.run.steps);
+    let bar = ProgressBar::new(cfg.total_steps());
     if quiet {
         bar.set_draw_target(ProgressDrawTarget::hidden());
     }
@@ -374,7 +451,7 @@ fn log_step(
         eprintln!(
             "[{}] step {done}/{} {fps:.1} frames/s {}",
             cfg.run.name,
-            cfg.run.steps,
+            cfg.total_steps(),
             msg.join(" ")
         );
     }
@@ -419,7 +496,8 @@ pub fn run(args: &TrainArgs) -> Result<TrainSummary> {
         "step": start,
         "device": format!("{device:?}"),
         "data": dataset.describe(),
-        "steps": cfg.run.steps,
+        "steps": cfg.total_steps(),
+        "flow_steps": cfg.flow.steps,
         "init": trainer.nets.init,
         "weights": args.weights.as_ref().map(|p| p.display().to_string()),
     }))?;
@@ -428,22 +506,23 @@ pub fn run(args: &TrainArgs) -> Result<TrainSummary> {
             eprintln!("repro train: {net}: {how}");
         }
     }
-    if start >= cfg.run.steps {
+    if start >= cfg.total_steps() {
         eprintln!(
             "repro train: {} already has {start} >= {} steps",
             out.display(),
-            cfg.run.steps
+            cfg.total_steps()
         );
     }
     let curve = Curve::start(&cfg, &root, &mut log)?;
-    let loader = data::Prefetcher::start(dataset, start, cfg.run.steps);
+    let probe = curve::FlowProbe::load(&cfg, &root)?;
+    let loader = data::Prefetcher::start(dataset, start, cfg.total_steps());
     let (last, seconds) = train_loop(
         &cfg,
         &mut trainer,
         loader,
         &rd,
         &mut log,
-        curve.as_ref(),
+        (curve.as_ref(), probe.as_ref()),
         args.quiet,
     )?;
     let ran = trainer.step - start;
@@ -480,7 +559,7 @@ fn train_loop(
     mut loader: data::Prefetcher,
     rd: &RunDir,
     log: &mut JsonlLog,
-    curve: Option<&Curve>,
+    (curve, probe): (Option<&Curve>, Option<&curve::FlowProbe>),
     quiet: bool,
 ) -> Result<(StepLosses, f64)> {
     let frames_per_step = (cfg.data.batch_size * cfg.data.snippet_length) as f64;
@@ -490,7 +569,8 @@ fn train_loop(
         values: Default::default(),
     };
     let mut window = (Instant::now(), 0u64);
-    while trainer.step < cfg.run.steps {
+    let total = cfg.total_steps();
+    while trainer.step < total {
         let step = trainer.step;
         let batch = loader.next(step)?;
         let (losses, sample) = match trainer.train_step(&batch) {
@@ -512,7 +592,7 @@ fn train_loop(
         };
         last = losses;
         let done = trainer.step;
-        let end = done == cfg.run.steps;
+        let end = done == total;
         window.1 += 1;
         let fps = frames_per_step * window.1 as f64 / window.0.elapsed().as_secs_f64().max(1e-9);
         if done % cfg.run.log_every == 0 || end {
@@ -529,6 +609,7 @@ fn train_loop(
         if let Some(c) = curve {
             c.maybe_measure(trainer, log, end)?;
         }
+        maybe_flow_epe(probe, trainer, log, end)?;
         bar.set_position(done);
     }
     bar.finish();

@@ -10,7 +10,7 @@ use tch::{Device, Tensor};
 use fogvo_nets::{
     ClearImageNet, DecoderConfig, DepthNet, Discriminator, DiscriminatorConfig, EncoderConfig,
     EncoderDecoderConfig, LEAKY_SLOPE, LoadOptions, MultiTaskDepthNet, PoseNet, PoseNetConfig,
-    Vgg16Features, VggConfig, WeightsInit, load_or_random,
+    ResFlowNet, ResFlowNetConfig, Vgg16Features, VggConfig, WeightsInit, load_or_random,
 };
 
 use super::config::TrainConfig;
@@ -23,6 +23,8 @@ pub const CLEAR: &str = "clear";
 pub const POSE: &str = "pose";
 /// Discriminator.
 pub const DISC: &str = "disc";
+/// GeoNet's ResFlowNet (`[flow] steps > 0`).
+pub const FLOW: &str = "flow";
 
 /// Standard names of torchvision weight files inside `--weights DIR` (as written by
 /// `scripts/convert_torchvision.py`).
@@ -112,6 +114,8 @@ pub struct Networks {
     pub disc: Option<(VarStore, Discriminator)>,
     /// Frozen VGG-16 for L_per (robust variants).
     pub vgg: Option<(VarStore, Vgg16Features)>,
+    /// ResFlowNet and its variables (`[flow] steps > 0`), trained in stage 2 only.
+    pub flow: Option<(VarStore, ResFlowNet)>,
     /// What each network was initialised from, for the log and report.
     pub init: Vec<(String, String)>,
 }
@@ -356,11 +360,30 @@ impl Networks {
         } else {
             None
         };
+        let flow = if cfg.flow.enabled() {
+            seed_for(seed, FLOW);
+            let vs = VarStore::new(device);
+            let ed = encdec(cfg, cfg.flow.layers)?;
+            let rc = ResFlowNetConfig {
+                encoder: ed.encoder,
+                decoder: ed.decoder,
+            };
+            let net = ResFlowNet::new(&vs.root(), &rc)?;
+            init.push((
+                FLOW.to_string(),
+                "random initialisation (12-channel stem: no torchvision file applies), zero residual heads"
+                    .to_string(),
+            ));
+            Some((vs, net))
+        } else {
+            None
+        };
         Ok(Self {
             generator,
             clear,
             disc,
             vgg,
+            flow,
             init,
         })
     }
@@ -383,6 +406,9 @@ impl Networks {
         if let Some((vs, _)) = &self.disc {
             v.push((DISC, vs));
         }
+        if let Some((vs, _)) = &self.flow {
+            v.push((FLOW, vs));
+        }
         v
     }
 
@@ -396,5 +422,19 @@ impl Networks {
             super::checkpoint::load_net(dir, DISC, vs)?;
         }
         Ok(())
+    }
+
+    /// Loads the flow net of a checkpoint folder when the run has one and the folder holds its file;
+    /// `false` when the file is absent (a checkpoint of the rigid stage written without `[flow]`: the
+    /// net keeps its seeded initialisation).
+    pub fn load_flow(&mut self, dir: &Path) -> Result<bool> {
+        let Some((vs, _)) = &mut self.flow else {
+            return Ok(false);
+        };
+        if !dir.join(format!("{FLOW}.safetensors")).is_file() {
+            return Ok(false);
+        }
+        super::checkpoint::load_net(dir, FLOW, vs)?;
+        Ok(true)
     }
 }

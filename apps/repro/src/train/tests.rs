@@ -633,3 +633,143 @@ fn stereo_term_is_lowest_with_the_true_baseline() {
         "stereo term {right} at the true baseline, {none} at 0, {double} at 2b"
     );
 }
+
+/// Every variable (trainable or not: batch-norm statistics too) of some stores.
+fn all_variables(stores: &[(&'static str, &tch::nn::VarStore)]) -> BTreeMap<String, Tensor> {
+    let mut out = BTreeMap::new();
+    for (net, vs) in stores {
+        for (name, t) in vs.variables() {
+            out.insert(format!("{net}/{name}"), t.detach().copy());
+        }
+    }
+    out
+}
+
+fn changed(a: &BTreeMap<String, Tensor>, b: &BTreeMap<String, Tensor>) -> Vec<String> {
+    a.iter()
+        .filter(|(k, v)| (*v - &b[*k]).abs().max().double_value(&[]) > 0.0)
+        .map(|(k, _)| k.clone())
+        .collect()
+}
+
+/// The `geonet` preset with its second stage: one rigid step, then stage-2 steps that train only
+/// ResFlowNet. At the start of stage 2 the full flow is the rigid flow (zero residual heads), so
+/// its warp is the rigid warp; depth and pose (batch-norm statistics included) do not change while
+/// the flow net does; the flow diagnostic is finite and starts with full = rigid; a checkpoint at
+/// the stage boundary resumes into the same stage-2 steps.
+#[test]
+fn geonet_second_stage_trains_only_the_flow_net_and_resumes_across_the_boundary() {
+    let _g = rng_lock();
+    let dir = tempfile::tempdir().unwrap();
+    let root = world(dir.path());
+    let mut cfg = tiny("geonet");
+    assert!(
+        cfg.flow.enabled(),
+        "configs/geonet.toml runs the second stage"
+    );
+    cfg.run.steps = 1;
+    cfg.flow.steps = 2;
+    cfg.flow.epe_snippets = 2;
+    cfg.validate().unwrap();
+    let batches: Vec<Batch> = (0..3).map(|s| world_batch(&root, &cfg, s)).collect();
+    let mut t = Trainer::new(&cfg, Device::Cpu, None).unwrap();
+    let (l, _) = t.train_step(&batches[0]).unwrap();
+    assert!(
+        !l.values.contains_key("flow_warp"),
+        "stage 1 is the rigid training"
+    );
+    assert!(t.in_flow_stage());
+
+    // Full flow = rigid flow before any stage-2 step, at every scale.
+    let (_, net) = t.nets.flow.as_ref().unwrap();
+    let scales = super::flow::flow_forward(&cfg, &t.nets, net, &batches[1], false).unwrap();
+    assert_eq!(scales.len(), 4);
+    for sc in &scales {
+        assert_eq!((&sc.full - &sc.rigid).abs().max().double_value(&[]), 0.0);
+        assert!(sc.rigid.abs().max().double_value(&[]) > 0.0);
+    }
+    let probe = super::curve::FlowProbe::load(&cfg, &root).unwrap().unwrap();
+    let epe0 = probe.measure(&cfg, &t.nets).unwrap().unwrap();
+    assert!(epe0.rigid.is_finite() && epe0.rigid > 0.0, "{epe0:?}");
+    assert_eq!(epe0.rigid, epe0.full);
+
+    let frozen = all_variables(&[
+        ("depth", &t.nets.generator.depth_vs),
+        ("pose", &t.nets.generator.pose_vs),
+    ]);
+    let flow_before = all_variables(&[("flow", &t.nets.flow.as_ref().unwrap().0)]);
+    let ckpt = dir.path().join("ckpt");
+    t.save(&ckpt, &l).unwrap();
+    let mut straight = Vec::new();
+    for b in &batches[1..] {
+        straight.push(t.train_step(b).unwrap().0.values);
+    }
+    let first = &straight[0];
+    assert_eq!(first["stage"], 2.0);
+    for k in [
+        "flow_warp",
+        "flow_smoothness",
+        "flow_consistency",
+        "f_total",
+        "f_grad_norm",
+    ] {
+        assert!(
+            first[k].is_finite() && first[k] >= 0.0,
+            "{k} = {}",
+            first[k]
+        );
+    }
+    assert!(first["flow_warp"] > 0.0 && first["f_grad_norm"] > 0.0);
+    assert!((0.0..=1.0).contains(&first["flow_noc"]));
+    // The first stage-2 loss is computed at the zero residual: the full warp is the rigid warp.
+    assert_eq!(first["flow_residual_px"], 0.0);
+    assert_eq!(
+        first["flow_photometric_full"],
+        first["flow_photometric_rigid"]
+    );
+    let after = all_variables(&[
+        ("depth", &t.nets.generator.depth_vs),
+        ("pose", &t.nets.generator.pose_vs),
+    ]);
+    assert!(
+        changed(&frozen, &after).is_empty(),
+        "{:?}",
+        changed(&frozen, &after)
+    );
+    let flow_after = all_variables(&[("flow", &t.nets.flow.as_ref().unwrap().0)]);
+    let moved = changed(&flow_before, &flow_after);
+    assert!(moved.iter().any(|k| k.contains("head_0")), "{moved:?}");
+    assert!(moved.iter().any(|k| k.contains("encoder")), "{moved:?}");
+    assert!(straight[1]["flow_residual_px"] > 0.0);
+    let epe = probe.measure(&cfg, &t.nets).unwrap().unwrap();
+    assert!(epe.full.is_finite() && epe.full != epe.rigid, "{epe:?}");
+    assert_eq!(epe.rigid, epe0.rigid, "the rigid flow is frozen");
+
+    // Resume at the stage boundary: the checkpoint carries the flow net, and the same steps follow.
+    let latest = super::checkpoint::latest(&ckpt).unwrap().unwrap().0;
+    assert!(latest.join("flow.safetensors").is_file());
+    assert!(latest.join("adam_f.safetensors").is_file());
+    let mut r = Trainer::new(&cfg, Device::Cpu, None).unwrap();
+    assert_eq!(r.resume(&ckpt).unwrap(), Some(1));
+    for (b, want) in batches[1..].iter().zip(&straight) {
+        let got = r.train_step(b).unwrap().0.values;
+        for (k, v) in want {
+            assert!(
+                (got[k] - v).abs() <= 1e-6 * v.abs().max(1e-6),
+                "{k}: {} vs {v}",
+                got[k]
+            );
+        }
+    }
+    // A rigid checkpoint written without [flow] starts the second stage with a fresh flow net.
+    let mut rigid_cfg = cfg.clone();
+    rigid_cfg.flow.steps = 0;
+    let mut rigid = Trainer::new(&rigid_cfg, Device::Cpu, None).unwrap();
+    let (l, _) = rigid.train_step(&batches[0]).unwrap();
+    let ckpt2 = dir.path().join("ckpt-rigid");
+    rigid.save(&ckpt2, &l).unwrap();
+    let mut r2 = Trainer::new(&cfg, Device::Cpu, None).unwrap();
+    assert_eq!(r2.resume(&ckpt2).unwrap(), Some(1));
+    let got = r2.train_step(&batches[1]).unwrap().0.values;
+    assert!((got["f_total"] - first["f_total"]).abs() <= 1e-6 * first["f_total"].abs());
+}
