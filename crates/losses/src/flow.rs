@@ -24,6 +24,25 @@ pub const FLOW_SMOOTHNESS_WEIGHT: f64 = 0.2;
 /// GeoNet's weight `lambda_gc` of the geometric consistency loss.
 pub const FLOW_CONSISTENCY_WEIGHT: f64 = 0.2;
 
+/// `flow` must be (B, 2, H, W) with the B, H, W, dtype and device of the image `name` (checked too).
+fn check_flow_of(
+    function: &'static str,
+    flow: &Tensor,
+    name: &'static str,
+    image: &Tensor,
+) -> Result<(), LossError> {
+    let [b, _, h, w] = check::image(function, name, image, 2, 2)?;
+    if flow.size() != [b, 2, h, w] {
+        return Err(LossError::Shape {
+            function,
+            arg: "flow",
+            expected: format!("(B, 2, H, W) = [{b}, 2, {h}, {w}] as `{name}`"),
+            got: flow.size(),
+        });
+    }
+    check::like(function, "flow", flow, name, image, true)
+}
+
 /// The flow warp loss of one direction: the Eq. 5 photometric error (SSIM + L1, [`photometric_loss`])
 /// of the source warped along the flow against the target, over the pixels of `mask`:
 ///
@@ -41,17 +60,8 @@ pub fn flow_warp_loss(
     alpha: f64,
 ) -> Result<Tensor, LossError> {
     const F: &str = "flow_warp_loss";
-    let [b, _, h, w] = check::image(F, "target", target, 2, 2)?;
+    check_flow_of(F, flow, "target", target)?;
     check::same(F, "source", source, "target", target)?;
-    if flow.size() != [b, 2, h, w] {
-        return Err(LossError::Shape {
-            function: F,
-            arg: "flow",
-            expected: format!("(B, 2, H, W) = [{b}, 2, {h}, {w}] as `target`"),
-            got: flow.size(),
-        });
-    }
-    check::like(F, "flow", flow, "target", target, true)?;
     let warped = fogvo_warp::flow_warp(source, flow)
         .map_err(|source| LossError::Warp {
             function: F,
@@ -77,16 +87,7 @@ pub fn flow_warp_loss(
 /// ```
 pub fn flow_smoothness(flow: &Tensor, image: &Tensor) -> Result<Tensor, LossError> {
     const F: &str = "flow_smoothness";
-    let [b, _, h, w] = check::image(F, "image", image, 2, 2)?;
-    if flow.size() != [b, 2, h, w] {
-        return Err(LossError::Shape {
-            function: F,
-            arg: "flow",
-            expected: format!("(B, 2, H, W) = [{b}, 2, {h}, {w}] as `image`"),
-            got: flow.size(),
-        });
-    }
-    check::like(F, "flow", flow, "image", image, true)?;
+    check_flow_of(F, flow, "image", image)?;
     let raw = SmoothnessLoss { normalize: false };
     let u = raw.forward(&flow.narrow(1, 0, 1), image, None)?;
     let v = raw.forward(&flow.narrow(1, 1, 1), image, None)?;

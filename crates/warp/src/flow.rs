@@ -7,7 +7,7 @@ use tch::{Kind, Tensor};
 
 use crate::camera::{backproject, pixel_grid, project};
 use crate::error::{Dim, Result, check};
-use crate::reconstruct::{Reconstruction, sample_at};
+use crate::reconstruct::{Reconstruction, check_image_and_map, sample_at};
 
 /// The rigid flow of a target view: the displacement of every target pixel under Eq. 1,
 ///
@@ -46,22 +46,7 @@ pub fn rigid_flow(tgt_depth: &Tensor, t_src_tgt: &Tensor, k: &Tensor) -> Result<
 /// whose `p + f(p)` lies inside the source image (up to [`crate::INSIDE_TOLERANCE_PX`]), (B, 1, H, W),
 /// no gradient. Differentiable w.r.t. the image and the flow (GeoNet's `flow_warp`).
 pub fn flow_warp(src_image: &Tensor, flow: &Tensor) -> Result<Reconstruction> {
-    let s = check(
-        "src_image",
-        src_image,
-        &[Dim::Any("B"), Dim::Any("C"), Dim::Any("H"), Dim::Any("W")],
-    )?;
-    let (b, h, w) = (s[0], s[2], s[3]);
-    check(
-        "flow",
-        flow,
-        &[
-            Dim::Is("B", b),
-            Dim::Is("", 2),
-            Dim::Is("H", h),
-            Dim::Is("W", w),
-        ],
-    )?;
+    let (b, h, w) = check_image_and_map(src_image, "flow", flow, 2)?;
     let flow = flow.to_kind(src_image.kind()).to_device(src_image.device());
     let grid = pixel_grid(h, w, src_image)?.narrow(0, 0, 2).unsqueeze(0);
     let pixels = grid + flow.view([b, 2, h * w]);

@@ -40,22 +40,7 @@ pub fn reconstruct(
     t_src_tgt: &Tensor,
     k: &Tensor,
 ) -> Result<Reconstruction> {
-    let s = check(
-        "src_image",
-        src_image,
-        &[Dim::Any("B"), Dim::Any("C"), Dim::Any("H"), Dim::Any("W")],
-    )?;
-    let (b, h, w) = (s[0], s[2], s[3]);
-    check(
-        "tgt_depth",
-        tgt_depth,
-        &[
-            Dim::Is("B", b),
-            Dim::Is("", 1),
-            Dim::Is("H", h),
-            Dim::Is("W", w),
-        ],
-    )?;
+    let (b, h, w) = check_image_and_map(src_image, "tgt_depth", tgt_depth, 1)?;
     check(
         "t_src_tgt",
         t_src_tgt,
@@ -98,4 +83,31 @@ pub(crate) fn sample_at(
         .logical_and(&v.ge(-tol))
         .logical_and(&v.le(vmax));
     Ok((warped, inside))
+}
+
+/// Checks `image` (B, C, H, W) and a per-pixel map `arg` (B, `channels`, H, W) of the same B, H, W
+/// (both floating point); returns (B, H, W).
+pub(crate) fn check_image_and_map(
+    image: &Tensor,
+    arg: &'static str,
+    map: &Tensor,
+    channels: i64,
+) -> Result<(i64, i64, i64)> {
+    let s = check(
+        "src_image",
+        image,
+        &[Dim::Any("B"), Dim::Any("C"), Dim::Any("H"), Dim::Any("W")],
+    )?;
+    let (b, h, w) = (s[0], s[2], s[3]);
+    check(
+        arg,
+        map,
+        &[
+            Dim::Is("B", b),
+            Dim::Is("", channels),
+            Dim::Is("H", h),
+            Dim::Is("W", w),
+        ],
+    )?;
+    Ok((b, h, w))
 }

@@ -35,7 +35,7 @@ use rundir::{JsonlLog, RunDir, write_atomic};
 /// The loss terms shown in the progress bar.
 const BAR_TERMS: [&str; 5] = ["photometric", "cycle", "gan", "rec", "d_loss"];
 /// Loss terms drawn in the training curves.
-pub const CURVE_TERMS: [&str; 16] = [
+pub const CURVE_TERMS: [&str; 19] = [
     "g_total",
     "photometric",
     "photometric_fwd",
@@ -52,6 +52,9 @@ pub const CURVE_TERMS: [&str; 16] = [
     "teacher",
     "stereo",
     "feature",
+    "f_total",
+    "flow_warp",
+    "flow_consistency",
 ];
 
 /// A run's networks and optimisers, stepped batch by batch.

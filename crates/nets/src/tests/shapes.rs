@@ -614,7 +614,7 @@ fn resflow_net_starts_at_zero_residual_and_learns_a_signed_bounded_one() {
     tch::no_grad(|| {
         for (n, mut v) in vs.variables() {
             if n.contains("head_") {
-                let _ = v.copy_(&(Tensor::randn(v.size(), (Kind::Float, Device::Cpu)) * 3.0));
+                v.copy_(&(Tensor::randn(v.size(), (Kind::Float, Device::Cpu)) * 3.0));
             }
         }
     });
