@@ -207,7 +207,7 @@ pub const COMPARISON_ROWS: [(&str, &str); 5] = [
     ("sfmlearner", "SfMLearner [16]"),
     ("monodepth2", "Monodepth2 (Godard et al., ICCV 2019)"),
     ("vid2depth", "Vid2Depth [30]"),
-    ("geonet", "GeoNet [17] (first, rigid stage)"),
+    ("geonet", "GeoNet [17] (depth and pose of its rigid stage)"),
     ("zhan", "Zhan et al. [13]"),
 ];
 

@@ -40,22 +40,7 @@ pub fn reconstruct(
     t_src_tgt: &Tensor,
     k: &Tensor,
 ) -> Result<Reconstruction> {
-    let s = check(
-        "src_image",
-        src_image,
-        &[Dim::Any("B"), Dim::Any("C"), Dim::Any("H"), Dim::Any("W")],
-    )?;
-    let (b, h, w) = (s[0], s[2], s[3]);
-    check(
-        "tgt_depth",
-        tgt_depth,
-        &[
-            Dim::Is("B", b),
-            Dim::Is("", 1),
-            Dim::Is("H", h),
-            Dim::Is("W", w),
-        ],
-    )?;
+    let (b, h, w) = check_image_and_map(src_image, "tgt_depth", tgt_depth, 1)?;
     check(
         "t_src_tgt",
         t_src_tgt,
@@ -67,25 +52,62 @@ pub fn reconstruct(
     let k_inv = k.f_inverse()?;
     let points = backproject(&depth, &k_inv)?;
     let proj = project(&points, &k, &t)?;
-    let grid = pixel_to_grid(&proj.pixels, h, w)?;
-    let warped = src_image.f_grid_sampler(&grid, GRID_SAMPLE_BILINEAR, GRID_SAMPLE_BORDER, true)?;
-    let valid = {
-        let px = proj.pixels.detach();
-        let u = px.narrow(1, 0, 1);
-        let v = px.narrow(1, 1, 1);
-        let tol = INSIDE_TOLERANCE_PX;
-        // Image sizes are small: exact in f64.
-        let (umax, vmax) = ((w - 1) as f64 + tol, (h - 1) as f64 + tol);
-        let inside = u
-            .ge(-tol)
-            .logical_and(&u.le(umax))
-            .logical_and(&v.ge(-tol))
-            .logical_and(&v.le(vmax));
-        let front = proj.z.detach().gt(MIN_PROJECTED_DEPTH);
-        inside
-            .logical_and(&front)
-            .to_kind(src_image.kind())
-            .view([b, 1, h, w])
-    };
+    let (warped, inside) = sample_at(src_image, &proj.pixels, h, w)?;
+    let valid = inside
+        .logical_and(&proj.z.detach().gt(MIN_PROJECTED_DEPTH))
+        .to_kind(src_image.kind())
+        .view([b, 1, h, w]);
     Ok(Reconstruction { warped, valid })
+}
+
+/// Samples `src_image` (B, C, H, W) at `pixels` (B, 2, H*W) (bilinear, border padding,
+/// `align_corners = true`): the sampled image (B, C, H, W) and, without gradient, whether each pixel
+/// lies inside the image up to [`INSIDE_TOLERANCE_PX`] (bool, (B, 1, H*W)).
+pub(crate) fn sample_at(
+    src_image: &Tensor,
+    pixels: &Tensor,
+    h: i64,
+    w: i64,
+) -> Result<(Tensor, Tensor)> {
+    let grid = pixel_to_grid(pixels, h, w)?;
+    let warped = src_image.f_grid_sampler(&grid, GRID_SAMPLE_BILINEAR, GRID_SAMPLE_BORDER, true)?;
+    let px = pixels.detach();
+    let u = px.narrow(1, 0, 1);
+    let v = px.narrow(1, 1, 1);
+    let tol = INSIDE_TOLERANCE_PX;
+    // Image sizes are small: exact in f64.
+    let (umax, vmax) = ((w - 1) as f64 + tol, (h - 1) as f64 + tol);
+    let inside = u
+        .ge(-tol)
+        .logical_and(&u.le(umax))
+        .logical_and(&v.ge(-tol))
+        .logical_and(&v.le(vmax));
+    Ok((warped, inside))
+}
+
+/// Checks `image` (B, C, H, W) and a per-pixel map `arg` (B, `channels`, H, W) of the same B, H, W
+/// (both floating point); returns (B, H, W).
+pub(crate) fn check_image_and_map(
+    image: &Tensor,
+    arg: &'static str,
+    map: &Tensor,
+    channels: i64,
+) -> Result<(i64, i64, i64)> {
+    let s = check(
+        "src_image",
+        image,
+        &[Dim::Any("B"), Dim::Any("C"), Dim::Any("H"), Dim::Any("W")],
+    )?;
+    let (b, h, w) = (s[0], s[2], s[3]);
+    check(
+        arg,
+        map,
+        &[
+            Dim::Is("B", b),
+            Dim::Is("", channels),
+            Dim::Is("H", h),
+            Dim::Is("W", w),
+        ],
+    )?;
+    Ok((b, h, w))
 }
