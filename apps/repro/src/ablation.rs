@@ -575,7 +575,7 @@ fn build_report(
     let _ = writeln!(md, "{context}\n");
     let _ = writeln!(
         md,
-        "## Runs\n\n| variant | run folder | steps | train wall time (s) | frames/s | initialisation |\n|---|---|---|---|---|---|"
+        "## Runs\n\n| variant | run folder | steps | train wall time (s) | frames/s | parameters | initialisation |\n|---|---|---|---|---|---|---|"
     );
     for (rec, e) in records.iter().zip(&evals) {
         // Training wall time: the sum over the run's completed training invocations (its log's `end`
@@ -618,9 +618,10 @@ fn build_report(
                     .unwrap_or_default()
             })
             .unwrap_or_default();
+        let params = run_parameters(&rec.run_dir);
         let _ = writeln!(
             md,
-            "| {} | `{}` | {} | {secs} | {fps} | {init} |",
+            "| {} | `{}` | {} | {secs} | {fps} | {params} | {init} |",
             report::label(&rec.variant),
             rec.run_dir.display(),
             e.step
@@ -783,4 +784,30 @@ fn depth_panel_from(
         &rows,
     )?;
     Ok(true)
+}
+
+/// The Runs table's parameter cell: each network of the run's latest checkpoint with its parameter
+/// count ([`train::checkpoint::parameter_counts`]) and their sum, e.g. `depth 0.45M, pose 0.39M;
+/// total 0.84M`; `-` when the run has no readable checkpoint.
+fn run_parameters(run_dir: &Path) -> String {
+    let counts = train::checkpoint::latest(&run_dir.join("checkpoints"))
+        .ok()
+        .flatten()
+        .and_then(|(dir, _)| train::checkpoint::parameter_counts(&dir).ok());
+    match counts {
+        Some(c) if !c.is_empty() => {
+            let total: u64 = c.iter().map(|(_, n)| n).sum();
+            let nets: Vec<String> = c
+                .iter()
+                .map(|(net, n)| format!("{net} {}", millions(*n)))
+                .collect();
+            format!("{}; total {}", nets.join(", "), millions(total))
+        }
+        _ => "-".into(),
+    }
+}
+
+/// `n` parameters in millions with two decimals (`448728` -> `0.45M`).
+fn millions(n: u64) -> String {
+    format!("{:.2}M", n as f64 / 1e6)
 }

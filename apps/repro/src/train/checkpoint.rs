@@ -231,6 +231,78 @@ pub fn load_net(dir: &Path, net: &str, vs: &mut VarStore) -> Result<()> {
         .with_context(|| format!("loading {}", path.display()))
 }
 
+/// Tensor names of batch norm's running statistics: saved with the networks, but buffers, not
+/// parameters.
+const BUFFER_SUFFIXES: [&str; 3] = ["running_mean", "running_var", "num_batches_tracked"];
+
+/// The parameter count of every network saved in a checkpoint folder, read from the safetensors
+/// headers alone (nothing is loaded): `(net, n)` for each `<net>.safetensors` but the optimiser
+/// states (`adam_*`), in name order, with `n = sum_k prod(shape_k)` over its tensors `k` that are not
+/// batch norm's running statistics.
+pub fn parameter_counts(dir: &Path) -> Result<Vec<(String, u64)>> {
+    let mut files: Vec<PathBuf> = fs::read_dir(dir)
+        .with_context(|| format!("listing {}", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "safetensors"))
+        .filter(|p| {
+            p.file_name()
+                .is_some_and(|n| !n.to_string_lossy().starts_with("adam_"))
+        })
+        .collect();
+    files.sort();
+    files
+        .iter()
+        .map(|path| {
+            let net = path
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            Ok((net, safetensors_parameters(path)?))
+        })
+        .collect()
+}
+
+/// [`parameter_counts`] of one file: its header is an 8-byte little-endian length `n`, then `n`
+/// bytes of JSON mapping each tensor name to its `dtype`, `shape` and `data_offsets`.
+fn safetensors_parameters(path: &Path) -> Result<u64> {
+    use std::io::Read;
+    let mut file = fs::File::open(path).with_context(|| format!("opening {}", path.display()))?;
+    let mut len = [0u8; 8];
+    file.read_exact(&mut len)
+        .with_context(|| format!("{}: no safetensors header", path.display()))?;
+    let len = u64::from_le_bytes(len);
+    let size = file.metadata().map(|m| m.len()).unwrap_or(0);
+    if len > size.saturating_sub(8) {
+        bail!(
+            "{}: safetensors header of {len} bytes in a file of {size}",
+            path.display()
+        );
+    }
+    let mut header = vec![0u8; len as usize];
+    file.read_exact(&mut header)
+        .with_context(|| format!("reading the header of {}", path.display()))?;
+    let header: serde_json::Map<String, serde_json::Value> = serde_json::from_slice(&header)
+        .with_context(|| format!("parsing the safetensors header of {}", path.display()))?;
+    let mut total = 0u64;
+    for (name, info) in &header {
+        if name == "__metadata__" || BUFFER_SUFFIXES.iter().any(|b| name.ends_with(b)) {
+            continue;
+        }
+        let shape = info
+            .get("shape")
+            .and_then(|s| s.as_array())
+            .with_context(|| format!("{}: tensor {name} has no shape", path.display()))?;
+        let mut n = 1u64;
+        for d in shape {
+            n *= d
+                .as_u64()
+                .with_context(|| format!("{}: tensor {name}: bad shape", path.display()))?;
+        }
+        total += n;
+    }
+    Ok(total)
+}
+
 /// Restores an optimiser from a checkpoint folder.
 pub fn load_adam(dir: &Path, which: &str, state: &AdamState, adam: &mut Adam) -> Result<()> {
     adam.load(state, &dir.join(format!("adam_{which}.safetensors")))

@@ -692,13 +692,24 @@ mod tests {
         assert_eq!((cpu.data.height, cpu.data.width), (128, 416));
         assert_eq!(cpu.data.root, "data/synth");
         // The same networks, except the coarse scales' grid (docs/METHOD.md item 14: the demo's stride
-        // grid gave worse depth at 128x416).
+        // grid gave worse depth at 128x416) and the pose net's options of item 16, on at 64x192 only
+        // (with them the recipe collapsed at 128x416, docs/RESULTS.md section D).
         assert_eq!(
             (demo.model.pyramid_grid, cpu.model.pyramid_grid),
             (Grid::Stride, Grid::Centre)
         );
+        assert_eq!(
+            (demo.model.rotation_scale, demo.model.pose_flow_features),
+            (1.0, true)
+        );
+        assert_eq!(
+            (cpu.model.rotation_scale, cpu.model.pose_flow_features),
+            (0.0, false)
+        );
         let mut cpu_model = cpu.model.clone();
         cpu_model.pyramid_grid = demo.model.pyramid_grid;
+        cpu_model.rotation_scale = demo.model.rotation_scale;
+        cpu_model.pose_flow_features = demo.model.pose_flow_features;
         assert_eq!(cpu_model, demo.model);
         assert_eq!(cpu.loss, demo.loss);
         assert_eq!(cpu.recipe, demo.recipe);

@@ -32,8 +32,17 @@ use cycle::{Batch, ModuleCalls, Sample, StepLosses, train_step};
 use model::{DISC, FLOW, Networks};
 use rundir::{JsonlLog, RunDir, write_atomic};
 
-/// The loss terms shown in the progress bar.
-const BAR_TERMS: [&str; 5] = ["photometric", "cycle", "gan", "rec", "d_loss"];
+/// The loss terms shown in the progress bar: the generator's, the discriminator's, and those of
+/// GeoNet's second stage.
+const BAR_TERMS: [&str; 7] = [
+    "photometric",
+    "cycle",
+    "gan",
+    "rec",
+    "d_loss",
+    "flow_warp",
+    "flow_consistency",
+];
 /// Loss terms drawn in the training curves.
 pub const CURVE_TERMS: [&str; 19] = [
     "g_total",

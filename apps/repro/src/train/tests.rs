@@ -334,6 +334,36 @@ fn eval_of_a_few_step_checkpoint_writes_well_formed_files_and_metrics() {
         .unwrap()
         .unwrap()
         .0;
+    // Parameter counts read from the headers: the generator's networks hold exactly the variables
+    // of its Adam's moments m and v, and the discriminator those of its own Adam.
+    let counts: BTreeMap<String, u64> = super::checkpoint::parameter_counts(&latest)
+        .unwrap()
+        .into_iter()
+        .collect();
+    let moments = |file: &str| -> u64 {
+        let tensors = Tensor::read_safetensors(latest.join(file)).unwrap();
+        tensors.iter().map(|(_, t)| t.numel() as u64).sum::<u64>() / 2
+    };
+    assert_eq!(
+        counts.keys().collect::<Vec<_>>(),
+        ["clear", "depth", "disc", "pose"]
+    );
+    assert_eq!(
+        counts["depth"] + counts["pose"] + counts["clear"],
+        moments("adam_g.safetensors")
+    );
+    assert_eq!(counts["disc"], moments("adam_d.safetensors"));
+    let bad = dir.path().join("bad");
+    std::fs::create_dir_all(&bad).unwrap();
+    std::fs::write(bad.join("depth.safetensors"), 1000u64.to_le_bytes()).unwrap();
+    let err = format!(
+        "{:#}",
+        super::checkpoint::parameter_counts(&bad).unwrap_err()
+    );
+    assert!(
+        err.contains("depth.safetensors") && err.contains("header"),
+        "{err}"
+    );
     std::fs::remove_file(latest.join("clear.safetensors")).unwrap();
     std::fs::remove_file(latest.join("disc.safetensors")).unwrap();
     let model = crate::eval::Model::open(&run, Device::Cpu).unwrap();

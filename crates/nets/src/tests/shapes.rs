@@ -602,8 +602,10 @@ fn resflow_net_starts_at_zero_residual_and_learns_a_signed_bounded_one() {
         .unwrap()
         .1;
     assert!(head.grad().abs().sum(Kind::Float).double_value(&[]) > 0.0);
-    // The first convolution reads 12 channels; a random head gives residuals of both signs,
-    // bounded by a tenth of each scale's size.
+    // The first convolution reads 12 channels; a random head gives non-zero residuals bounded by a
+    // tenth of each scale's size, and the negated head gives exactly the negated residual
+    // (`0.1 s (2 sigmoid(-x) - 1) = -0.1 s (2 sigmoid(x) - 1)`), so the residual is signed. (Asking for
+    // both signs at every scale of one random draw failed at a coarse scale in a full `make test`.)
     let conv1 = vs
         .variables()
         .into_iter()
@@ -619,11 +621,26 @@ fn resflow_net_starts_at_zero_residual_and_learns_a_signed_bounded_one() {
         }
     });
     let out = net.forward_t(&input, false).unwrap();
-    for (k, o) in out.iter().enumerate() {
+    tch::no_grad(|| {
+        for (n, mut v) in vs.variables() {
+            if n.contains("head_") {
+                let negated = -&v;
+                v.copy_(&negated);
+            }
+        }
+    });
+    let negated = net.forward_t(&input, false).unwrap();
+    for (k, (o, m)) in out.iter().zip(&negated).enumerate() {
         let ws = (w >> k) as f64;
         let u = o.select(1, 0);
-        assert!(u.max().double_value(&[]) > 0.0 && u.min().double_value(&[]) < 0.0);
+        assert!(u.abs().max().double_value(&[]) > 0.0);
         assert!(u.abs().max().double_value(&[]) <= RESIDUAL_FLOW_SCALE * ws + 1e-4);
+        let asym = (o + m).abs().max().double_value(&[]);
+        // A few f32 ulps of the bound (measured: 1.9e-6 at scale 0 of this 96-wide input).
+        assert!(
+            asym <= 1e-5 * (1.0 + RESIDUAL_FLOW_SCALE * ws),
+            "scale {k}: {asym}"
+        );
     }
     // Inputs of the wrong size are typed errors.
     let small = images(b, 2, h, w / 2);
