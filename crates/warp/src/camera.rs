@@ -107,6 +107,31 @@ pub fn project(points: &Tensor, k: &Tensor, t_src_tgt: &Tensor) -> Result<Projec
     Ok(Projection { pixels, z })
 }
 
+/// Projects every target pixel into the source camera, Eq. 1 before the sampling:
+/// `p_src ~ K T_src_tgt D_tgt(p) K^-1 [p, 1]` ([`backproject`], then [`project`]), for
+/// `tgt_depth` (B, 1, H, W) of batch size `b` (already checked by the caller), after checking
+/// `t_src_tgt` (B, 4, 4) and `k` (B, 3, 3) against `b` (in that order, so each is named in its
+/// error). The depth, pose and intrinsics are converted to the kind and on the device of `like`,
+/// where the projection (pixels (B, 2, H*W)) lives too.
+pub(crate) fn project_target_pixels(
+    tgt_depth: &Tensor,
+    t_src_tgt: &Tensor,
+    k: &Tensor,
+    b: i64,
+    like: &Tensor,
+) -> Result<Projection> {
+    check(
+        "t_src_tgt",
+        t_src_tgt,
+        &[Dim::Is("B", b), Dim::Is("", 4), Dim::Is("", 4)],
+    )?;
+    check("k", k, &[Dim::Is("B", b), Dim::Is("", 3), Dim::Is("", 3)])?;
+    let to = |t: &Tensor| t.to_kind(like.kind()).to_device(like.device());
+    let (depth, t, k) = (to(tgt_depth), to(t_src_tgt), to(k));
+    let points = backproject(&depth, &k.f_inverse()?)?;
+    project(&points, &k, &t)
+}
+
 /// Converts pixel coordinates (B, 2, H*W) of an image `height x width` to the sampling grid of
 /// `grid_sampler` with `align_corners = true`: `x = 2u / (W - 1) - 1`, `y = 2v / (H - 1) - 1`,
 /// returned as (B, H, W, 2) (last axis `[x, y]`). Both sizes must be at least 2.

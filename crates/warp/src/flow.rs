@@ -5,7 +5,7 @@
 
 use tch::{Kind, Tensor};
 
-use crate::camera::{backproject, pixel_grid, project};
+use crate::camera::{pixel_grid, project_target_pixels};
 use crate::error::{Dim, Result, check};
 use crate::reconstruct::{Reconstruction, check_image_and_map, sample_at};
 
@@ -26,16 +26,7 @@ pub fn rigid_flow(tgt_depth: &Tensor, t_src_tgt: &Tensor, k: &Tensor) -> Result<
         &[Dim::Any("B"), Dim::Is("", 1), Dim::Any("H"), Dim::Any("W")],
     )?;
     let (b, h, w) = (s[0], s[2], s[3]);
-    check(
-        "t_src_tgt",
-        t_src_tgt,
-        &[Dim::Is("B", b), Dim::Is("", 4), Dim::Is("", 4)],
-    )?;
-    check("k", k, &[Dim::Is("B", b), Dim::Is("", 3), Dim::Is("", 3)])?;
-    let to = |t: &Tensor| t.to_kind(tgt_depth.kind()).to_device(tgt_depth.device());
-    let (t, k) = (to(t_src_tgt), to(k));
-    let points = backproject(tgt_depth, &k.f_inverse()?)?;
-    let proj = project(&points, &k, &t)?;
+    let proj = project_target_pixels(tgt_depth, t_src_tgt, k, b, tgt_depth)?;
     let grid = pixel_grid(h, w, tgt_depth)?.narrow(0, 0, 2).unsqueeze(0);
     Ok((proj.pixels - grid).view([b, 2, h, w]))
 }

@@ -2,7 +2,7 @@
 
 use tch::Tensor;
 
-use crate::camera::{MIN_PROJECTED_DEPTH, backproject, pixel_to_grid, project};
+use crate::camera::{MIN_PROJECTED_DEPTH, pixel_to_grid, project_target_pixels};
 use crate::error::{Dim, Result, check};
 
 /// A projection counts as inside the source image when `-tol <= u <= W - 1 + tol` and likewise
@@ -41,17 +41,7 @@ pub fn reconstruct(
     k: &Tensor,
 ) -> Result<Reconstruction> {
     let (b, h, w) = check_image_and_map(src_image, "tgt_depth", tgt_depth, 1)?;
-    check(
-        "t_src_tgt",
-        t_src_tgt,
-        &[Dim::Is("B", b), Dim::Is("", 4), Dim::Is("", 4)],
-    )?;
-    check("k", k, &[Dim::Is("B", b), Dim::Is("", 3), Dim::Is("", 3)])?;
-    let to = |t: &Tensor| t.to_kind(src_image.kind()).to_device(src_image.device());
-    let (depth, t, k) = (to(tgt_depth), to(t_src_tgt), to(k));
-    let k_inv = k.f_inverse()?;
-    let points = backproject(&depth, &k_inv)?;
-    let proj = project(&points, &k, &t)?;
+    let proj = project_target_pixels(tgt_depth, t_src_tgt, k, b, src_image)?;
     let (warped, inside) = sample_at(src_image, &proj.pixels, h, w)?;
     let valid = inside
         .logical_and(&proj.z.detach().gt(MIN_PROJECTED_DEPTH))

@@ -109,20 +109,17 @@ impl Trainer {
             adam_params(cfg, cfg.optim.lr),
             Adam::collect(&nets.generator_stores()),
         )?;
-        let adam_d = match &nets.disc {
-            Some((vs, _)) => Some(Adam::new(
-                adam_params(cfg, cfg.optim.disc_lr),
-                Adam::collect(&[(DISC, vs)]),
-            )?),
-            None => None,
+        // The optimiser of a network that is built only for some variants (discriminator, flow).
+        let optional = |vs: Option<&tch::nn::VarStore>, name: &str, lr: f64| {
+            vs.map(|vs| Adam::new(adam_params(cfg, lr), Adam::collect(&[(name, vs)])))
+                .transpose()
         };
-        let adam_f = match &nets.flow {
-            Some((vs, _)) => Some(Adam::new(
-                adam_params(cfg, cfg.flow.lr),
-                Adam::collect(&[(FLOW, vs)]),
-            )?),
-            None => None,
-        };
+        let adam_d = optional(
+            nets.disc.as_ref().map(|(vs, _)| vs),
+            DISC,
+            cfg.optim.disc_lr,
+        )?;
+        let adam_f = optional(nets.flow.as_ref().map(|(vs, _)| vs), FLOW, cfg.flow.lr)?;
         Ok(Self {
             cfg: cfg.clone(),
             nets,
