@@ -147,8 +147,10 @@ pub struct PoseNet {
     recurrent: Option<(Linear, BiLstm)>,
     regressor: Linear,
     mask_decoder: Option<Decoder>,
-    /// [`dof_scales`] as a (6,) f32 tensor, made once.
+    /// [`dof_scales`], with the rotation's factor times `rotation_gate`, as a (6,) f32 tensor.
     scales: Tensor,
+    /// The factor in [0, 1] on the rotation outputs ([`PoseNet::set_rotation_gate`]); 1 when built.
+    rotation_gate: f64,
     config: PoseNetConfig,
 }
 
@@ -244,8 +246,39 @@ impl PoseNet {
             mask_decoder,
             scales: Tensor::from_slice(&dof_scales(config).map(|v| v as f32))
                 .f_to_device(path.device())?,
+            rotation_gate: 1.0,
             config: config.clone(),
         })
+    }
+
+    /// Sets the gate `g` in [0, 1] on the rotation outputs: `p = [g r_s w, pose_scale t]` of the
+    /// regressor's `[w, t]` (and the same on the initial-pose head). With `g = 0` the rotation is
+    /// exactly 0 and no gradient reaches the rotation rows of the last layers, so Adam leaves them
+    /// where they are (zero weights and a zero bias with an `initial_pose` whose rotation is 0):
+    /// a rotation warm-up lets depth and translation explain the first steps alone. A network is
+    /// built with `g = 1`; the gate is not a parameter and is not saved.
+    pub fn set_rotation_gate(&mut self, gate: f64) -> Result<()> {
+        if !(0.0..=1.0).contains(&gate) {
+            return Err(NetsError::Config {
+                field: "rotation_gate",
+                reason: format!("{gate} not in [0, 1]"),
+            });
+        }
+        if gate == self.rotation_gate {
+            return Ok(());
+        }
+        let mut s = dof_scales(&self.config);
+        for v in &mut s[..3] {
+            *v *= gate;
+        }
+        self.scales = Tensor::from_slice(&s.map(|v| v as f32)).f_to_device(self.scales.device())?;
+        self.rotation_gate = gate;
+        Ok(())
+    }
+
+    /// The gate on the rotation outputs ([`PoseNet::set_rotation_gate`]).
+    pub fn rotation_gate(&self) -> f64 {
+        self.rotation_gate
     }
 
     /// The configuration it was built with.

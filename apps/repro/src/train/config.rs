@@ -404,16 +404,20 @@ impl TrainConfig {
     /// second stage (`[flow]`, which also comes from the variant). A variant's
     /// `[data] stereo` (what its `[loss] stereo` needs) comes from the variant too, and with stereo
     /// the unit of its pose outputs, `[model] pose_scale` and `rotation_scale` (metric: the `zhan`
-    /// preset's stereo scale); without stereo every variant keeps the base's networks as they are.
+    /// preset's stereo scale); without stereo every variant keeps the base's networks as they are,
+    /// and the base's `[recipe] rotation_warmup` with them.
     pub fn with_variant(&self, variant: &TrainConfig) -> TrainConfig {
         let mut c = self.clone();
         c.method = variant.method;
         c.loss = variant.loss.clone();
         c.recipe = variant.recipe.clone();
+        // The rotation warm-up goes with the rotation scale it tames (docs/METHOD.md item 17).
+        c.recipe.rotation_warmup = self.recipe.rotation_warmup.clone();
         c.data.stereo = variant.data.stereo;
         if variant.data.stereo {
             c.model.pose_scale = variant.model.pose_scale;
             c.model.rotation_scale = variant.model.rotation_scale;
+            c.recipe.rotation_warmup = variant.recipe.rotation_warmup.clone();
         }
         c.run.name = variant.run.name.clone();
         c.flow = variant.flow.clone();
@@ -692,27 +696,33 @@ mod tests {
         assert_eq!((cpu.data.height, cpu.data.width), (128, 416));
         assert_eq!(cpu.data.root, "data/synth");
         // The same networks, except the coarse scales' grid (docs/METHOD.md item 14: the demo's stride
-        // grid gave worse depth at 128x416) and the pose net's options of item 16, on at 64x192 only
-        // (with them the recipe collapsed at 128x416, docs/RESULTS.md section D).
+        // grid gave worse depth at 128x416), with the pose net's options of item 16; at 128x416 they
+        // need the rotation warm-up of item 17 (without it the recipe collapsed, docs/RESULTS.md
+        // section D; with it, section E), which the demo does without (section E).
         assert_eq!(
             (demo.model.pyramid_grid, cpu.model.pyramid_grid),
             (Grid::Stride, Grid::Centre)
         );
+        for c in [demo, cpu] {
+            assert_eq!(
+                (c.model.rotation_scale, c.model.pose_flow_features),
+                (1.0, true)
+            );
+        }
         assert_eq!(
-            (demo.model.rotation_scale, demo.model.pose_flow_features),
-            (1.0, true)
-        );
-        assert_eq!(
-            (cpu.model.rotation_scale, cpu.model.pose_flow_features),
-            (0.0, false)
+            (
+                &demo.recipe.rotation_warmup[..],
+                &cpu.recipe.rotation_warmup[..]
+            ),
+            (&[][..], &[100, 300][..])
         );
         let mut cpu_model = cpu.model.clone();
         cpu_model.pyramid_grid = demo.model.pyramid_grid;
-        cpu_model.rotation_scale = demo.model.rotation_scale;
-        cpu_model.pose_flow_features = demo.model.pose_flow_features;
         assert_eq!(cpu_model, demo.model);
         assert_eq!(cpu.loss, demo.loss);
-        assert_eq!(cpu.recipe, demo.recipe);
+        let mut cpu_recipe = cpu.recipe.clone();
+        cpu_recipe.rotation_warmup = demo.recipe.rotation_warmup.clone();
+        assert_eq!(cpu_recipe, demo.recipe);
         assert_eq!(cpu.experimental, demo.experimental);
         assert!(cpu.optim.backward_start_step > 0);
         let mut cpu_optim = cpu.optim.clone();
@@ -748,6 +758,10 @@ mod tests {
         assert_eq!(c.optim, base.optim);
         assert_eq!(c.optim.backward_start_step, 100);
         assert_eq!((c.data.height, c.data.width), (128, 416));
+        // The base's rotation warm-up goes with its rotation scale to every variant but zhan's.
+        assert!(cycle.recipe.rotation_warmup.is_empty());
+        assert_eq!(c.recipe.rotation_warmup, base.recipe.rotation_warmup);
+        assert_eq!(c.model.rotation_scale, base.model.rotation_scale);
         // The zhan preset keeps its stereo data and metric pose unit on any base.
         let z = base.with_variant(&load("zhan"));
         z.validate().unwrap();
@@ -871,6 +885,20 @@ mod tests {
             err.contains("recipe.initial_pose") && err.contains("got 5"),
             "{err}"
         );
+        // The rotation warm-up: off by default; [hold, end] holds the gate at 0, ramps it, then 1.
+        let mut warm = TrainConfig::from_toml_str(&text).unwrap();
+        assert_eq!(warm.recipe.rotation_gate(0), 1.0);
+        warm.recipe.rotation_warmup = vec![100, 300];
+        warm.validate().unwrap();
+        let gates = [0, 99, 100, 200, 299, 300, 5000].map(|s| warm.recipe.rotation_gate(s));
+        assert_eq!(gates, [0.0, 0.0, 0.0, 0.5, 0.995, 1.0, 1.0]);
+        warm.recipe.rotation_warmup = vec![50, 50];
+        assert_eq!([49, 50].map(|s| warm.recipe.rotation_gate(s)), [0.0, 1.0]);
+        for bad_warmup in [vec![300, 100], vec![100]] {
+            warm.recipe.rotation_warmup = bad_warmup;
+            let err = format!("{:#}", warm.validate().unwrap_err());
+            assert!(err.contains("recipe.rotation_warmup"), "{err}");
+        }
         // The grid: absent -> centre (older run folders), a bad word names the key and the choices.
         let without = text.replace("pyramid_grid = ", "# pyramid_grid = ");
         let cfg = TrainConfig::from_toml_str(&without).unwrap();

@@ -120,7 +120,7 @@ impl Trainer {
             cfg.optim.disc_lr,
         )?;
         let adam_f = optional(nets.flow.as_ref().map(|(vs, _)| vs), FLOW, cfg.flow.lr)?;
-        Ok(Self {
+        let mut trainer = Self {
             cfg: cfg.clone(),
             nets,
             adam_g,
@@ -128,7 +128,9 @@ impl Trainer {
             adam_f,
             step: 0,
             calls: ModuleCalls::default(),
-        })
+        };
+        trainer.sync_rotation_gate()?;
+        Ok(trainer)
     }
 
     /// Whether the next step is one of GeoNet's second stage (`[flow]`, after `run.steps`).
@@ -141,6 +143,7 @@ impl Trainer {
     /// The batch is moved to the networks' device first (the loader builds CPU tensors).
     pub fn train_step(&mut self, batch: &Batch) -> Result<(StepLosses, Sample)> {
         tch::manual_seed(step_seed(self.cfg.run.seed, self.step));
+        self.sync_rotation_gate()?;
         let device = self.nets.generator.depth_vs.device();
         let batch = Batch {
             frames: batch.frames.to_device(device),
@@ -175,8 +178,26 @@ impl Trainer {
         out.0
             .values
             .insert("lr".to_string(), self.cfg.optim.lr * factor);
+        if !self.cfg.recipe.rotation_warmup.is_empty() {
+            out.0.values.insert(
+                "rot_gate".to_string(),
+                self.nets.generator.pose.rotation_gate(),
+            );
+        }
         self.step += 1;
+        self.sync_rotation_gate()?;
         Ok(out)
+    }
+
+    /// Sets the pose net's rotation gate for the next step (`[recipe] rotation_warmup`), so the
+    /// learning curve between steps and a resumed run see the gate the schedule gives.
+    fn sync_rotation_gate(&mut self) -> Result<()> {
+        let gate = self.cfg.recipe.rotation_gate(self.step);
+        self.nets
+            .generator
+            .pose
+            .set_rotation_gate(gate)
+            .context("the rotation warm-up")
     }
 
     /// Saves a checkpoint of the current state under `ckpt_root`.
@@ -240,6 +261,7 @@ impl Trainer {
             }
         }
         self.step = state.step;
+        self.sync_rotation_gate()?;
         Ok(Some(state.step))
     }
 }

@@ -91,6 +91,12 @@ pub struct RecipeConfig {
     /// docs/METHOD.md item 15). Empty: PyTorch's random initialisation, whose heading offset follows
     /// the seed.
     pub initial_pose: Vec<f64>,
+    /// Rotation warm-up `[hold, end]` in steps: the pose net's rotation gate
+    /// (`fogvo_nets::PoseNet::set_rotation_gate`) is 0 before step `hold`, rises linearly to 1 at
+    /// step `end`, and is 1 after, so depth and translation explain the first steps alone
+    /// (docs/METHOD.md item 17). Empty (the default): no warm-up.
+    #[serde(default)]
+    pub rotation_warmup: Vec<u64>,
 }
 
 impl Default for RecipeConfig {
@@ -105,6 +111,7 @@ impl Default for RecipeConfig {
             backward_pose_bn: BatchNormMode::Train,
             smoothness_form: SmoothnessForm::EdgeAware,
             initial_pose: Vec::new(),
+            rotation_warmup: Vec::new(),
         }
     }
 }
@@ -145,7 +152,26 @@ impl RecipeConfig {
             );
         }
         self.initial_pose()?;
+        match self.rotation_warmup[..] {
+            [] => {}
+            [hold, end] if hold <= end => {}
+            _ => bail!(
+                "recipe.rotation_warmup needs [hold, end] steps with hold <= end, or none, got {:?}",
+                self.rotation_warmup
+            ),
+        }
         Ok(())
+    }
+
+    /// The pose net's rotation gate before step `step` (0-based) of the warm-up `[hold, end]`:
+    /// `g = 0` for `step < hold`, `(step - hold) / (end - hold)` up to `end`, then 1; 1 without a
+    /// warm-up (and for anything but two values, which `validate` refuses).
+    pub fn rotation_gate(&self, step: u64) -> f64 {
+        match self.rotation_warmup[..] {
+            [hold, _] if step < hold => 0.0,
+            [hold, end] if step < end => (step - hold) as f64 / (end - hold) as f64,
+            _ => 1.0,
+        }
     }
 
     /// The fogvo-warp normalisation of the warps' depth for snippets of `snippet_length` frames

@@ -541,6 +541,34 @@ fn vid2depth_preset_and_pose_options_take_a_finite_step() {
     assert!(!l.values.contains_key("icp"));
     // The zero-weight regressor predicts no yaw at the first step: its error is the true yaw.
     assert!((l.values["yaw_err_net"] - l.values["yaw_gt_abs"]).abs() < 1e-6);
+
+    // A rotation warm-up [2, 2]: two steps with the gate at 0 leave the regressor's rotation rows
+    // at their zero start while its translation rows move; the third step moves the rotation.
+    cfg.recipe.rotation_warmup = vec![2, 2];
+    cfg.validate().unwrap();
+    let mut t = Trainer::new(&cfg, Device::Cpu, None).unwrap();
+    let rows = |t: &Trainer| {
+        let vars = t.nets.generator.pose_vs.variables();
+        let (_, w) = vars
+            .iter()
+            .find(|(k, _)| k.ends_with("regressor.weight"))
+            .expect("the pose regressor");
+        let max = |r: i64| w.narrow(0, r, 3).abs().max().double_value(&[]);
+        (max(0), max(3))
+    };
+    assert_eq!(rows(&t), (0.0, 0.0));
+    for step in 0..2 {
+        let (l, _) = t.train_step(&world_batch(&root, &cfg, step)).unwrap();
+        assert_eq!(l.values["rot_gate"], 0.0);
+    }
+    let (rot, trans) = rows(&t);
+    assert!(
+        rot == 0.0 && trans > 0.0,
+        "rotation rows {rot}, translation rows {trans}"
+    );
+    let (l, _) = t.train_step(&world_batch(&root, &cfg, 2)).unwrap();
+    assert_eq!(l.values["rot_gate"], 1.0);
+    assert!(rows(&t).0 > 0.0);
 }
 
 /// The tiny world of [`world`] with the right camera (`repro synth --right`).

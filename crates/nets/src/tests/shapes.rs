@@ -538,6 +538,71 @@ fn rotation_scale_and_flow_features_change_only_what_they_say() {
     assert!(PoseNetConfig::default().rotation_scale.is_none());
 }
 
+/// The rotation gate: 0 gives exactly zero rotations and no gradient on the last layer's rotation
+/// rows (the translation rows still get one), 0.5 halves a pose CNN's rotations and leaves its
+/// translations, 1 gives back the ungated poses, and a gate outside [0, 1] is refused.
+#[test]
+fn rotation_gate_scales_and_stops_the_rotation() {
+    let snippet = Tensor::rand([2, 3, 3, 64, 64], (Kind::Float, Device::Cpu));
+    let cnn = PoseNetConfig {
+        lstm_layers: 0,
+        rotation_scale: Some(1.0),
+        ..PoseNetConfig::tiny()
+    };
+    let vs = VarStore::new(Device::Cpu);
+    let mut net = PoseNet::new(&vs.root(), &cnn).unwrap();
+    assert_eq!(net.rotation_gate(), 1.0);
+    let open = net.forward_t(&snippet, false).unwrap().poses;
+    net.set_rotation_gate(0.5).unwrap();
+    let half = net.forward_t(&snippet, false).unwrap().poses;
+    let dr = (half.narrow(2, 0, 3) * 2.0 - open.narrow(2, 0, 3))
+        .abs()
+        .max()
+        .double_value(&[]);
+    let dt = (half.narrow(2, 3, 3) - open.narrow(2, 3, 3))
+        .abs()
+        .max()
+        .double_value(&[]);
+    assert!(
+        dr < 1e-7 && dt < 1e-9,
+        "gate 0.5: rotation off by {dr}, translation by {dt}"
+    );
+    assert!(open.narrow(2, 0, 3).abs().max().double_value(&[]) > 1e-4);
+
+    // With the LSTM (the initial-pose head's rotations are LSTM inputs too).
+    let vs = VarStore::new(Device::Cpu);
+    let mut net = PoseNet::new(
+        &vs.root(),
+        &PoseNetConfig {
+            rotation_scale: Some(1.0),
+            ..PoseNetConfig::tiny()
+        },
+    )
+    .unwrap();
+    let before = net.forward_t(&snippet, false).unwrap().poses;
+    net.set_rotation_gate(0.0).unwrap();
+    let closed = net.forward_t(&snippet, false).unwrap().poses;
+    assert_eq!(closed.narrow(2, 0, 3).abs().max().double_value(&[]), 0.0);
+    closed.sum(Kind::Float).backward();
+    let grad = vs.variables()["regressor.weight"].grad();
+    assert_eq!(grad.narrow(0, 0, 3).abs().max().double_value(&[]), 0.0);
+    assert!(grad.narrow(0, 3, 3).abs().max().double_value(&[]) > 0.0);
+    let head = vs.variables()["init_pose.weight"].grad();
+    assert_eq!(head.narrow(0, 0, 3).abs().max().double_value(&[]), 0.0);
+    net.set_rotation_gate(1.0).unwrap();
+    let after = net.forward_t(&snippet, false).unwrap().poses;
+    assert_eq!((after - before).abs().max().double_value(&[]), 0.0);
+    for bad in [-0.1, 1.5, f64::NAN] {
+        assert!(matches!(
+            net.set_rotation_gate(bad),
+            Err(NetsError::Config {
+                field: "rotation_gate",
+                ..
+            })
+        ));
+    }
+}
+
 #[test]
 fn configs_read_from_toml_with_defaults() {
     let enc: EncoderConfig = toml::from_str("layers = 34").unwrap();
