@@ -1,0 +1,59 @@
+"""How a run's direction of travel follows its own yaw, against the ground truth.
+
+Usage: .venv/bin/python scripts/heading_yaw.py RUN/eval/pose DATA/poses [SEQ ...]
+(RUN/eval/pose as `repro eval pose` writes it: one KITTI pose file SEQ.txt per sequence; DATA/poses holds
+the ground truth of the same frames; SEQ defaults to 09 10).
+
+For the frame-to-frame motions T_i^-1 T_i+1 of both trajectories it prints, per sequence: the correlation
+of predicted and true yaw (rotation about the camera's y axis) and heading (direction of travel in the
+x-z plane, atan2(t_x, t_z)), the least-squares factor k of heading = k * yaw for the prediction (with the
+correlation of its heading and yaw) and for the truth, and the standard deviation of the heading error in
+degrees. A factor equal for every sequence with a correlation of 1.00 says the network infers the heading
+from its yaw instead of observing the sideways motion (docs/RESULTS.md sections D and E).
+"""
+import sys
+
+import numpy as np
+
+
+def load(path):
+    rows = np.loadtxt(path).reshape(-1, 3, 4)
+    poses = np.tile(np.eye(4), (len(rows), 1, 1))
+    poses[:, :3, :] = rows
+    return poses
+
+
+def yaw_and_heading(poses):
+    rel = np.linalg.inv(poses[:-1]) @ poses[1:]
+    yaw = np.arctan2(rel[:, 0, 2], rel[:, 2, 2])
+    t = rel[:, :3, 3]
+    return yaw, np.arctan2(t[:, 0], t[:, 2])
+
+
+def main(argv):
+    if len(argv) < 3:
+        sys.exit(__doc__)
+    pred_dir, gt_dir, seqs = argv[1], argv[2], argv[3:] or ["09", "10"]
+    for seq in seqs:
+        pred = load(f"{pred_dir}/{seq}.txt")
+        gt = load(f"{gt_dir}/{seq}.txt")[: len(pred)]
+        if len(gt) != len(pred):
+            sys.exit(f"{gt_dir}/{seq}.txt has {len(gt)} poses, fewer than the prediction's {len(pred)}")
+        yp, hp = yaw_and_heading(pred)
+        yg, hg = yaw_and_heading(gt)
+
+        def factor(y, h):
+            return float(y @ h / (y @ y))
+
+        def corr(a, b):
+            return float(np.corrcoef(a, b)[0, 1])
+
+        print(
+            f"{seq}: yaw corr {corr(yp, yg):.2f}, heading corr {corr(hp, hg):.2f}, "
+            f"predicted k {factor(yp, hp):.2f} (corr {corr(yp, hp):.2f}), true k {factor(yg, hg):.2f}, "
+            f"heading error std {np.degrees((hp - hg).std()):.2f} deg"
+        )
+
+
+if __name__ == "__main__":
+    main(sys.argv)
