@@ -8,7 +8,7 @@ use crate::layers::{Linear, check_dims, linear};
 use crate::lstm::{BiLstm, LstmConfig};
 use crate::motion::{FLOW_FEATURES, cell_flow};
 use crate::resnet::{ENCODER_STRIDE, EncoderConfig, NUM_FEATURES, ResNetEncoder};
-use tch::{Tensor, nn};
+use tch::{Device, Tensor, nn};
 
 /// Degrees of freedom of a pose `[wx, wy, wz, tx, ty, tz]` (axis-angle + translation).
 pub const POSE_DOF: i64 = 6;
@@ -118,6 +118,15 @@ fn dof_scales(config: &PoseNetConfig) -> [f64; POSE_DOF as usize] {
     [r, r, r, t, t, t]
 }
 
+/// [`dof_scales`] with the rotation's factor times `gate`, as a (6,) f32 tensor on `device`.
+fn gated_scales(config: &PoseNetConfig, gate: f64, device: Device) -> Result<Tensor> {
+    let mut s = dof_scales(config);
+    for v in &mut s[..3] {
+        *v *= gate;
+    }
+    Ok(Tensor::from_slice(&s.map(|v| v as f32)).f_to_device(device)?)
+}
+
 /// What [`PoseNet::forward_t`] returns for a snippet of `L` frames.
 #[derive(Debug)]
 pub struct PoseOutput {
@@ -147,7 +156,7 @@ pub struct PoseNet {
     recurrent: Option<(Linear, BiLstm)>,
     regressor: Linear,
     mask_decoder: Option<Decoder>,
-    /// [`dof_scales`], with the rotation's factor times `rotation_gate`, as a (6,) f32 tensor.
+    /// [`gated_scales`] at `rotation_gate`.
     scales: Tensor,
     /// The factor in [0, 1] on the rotation outputs ([`PoseNet::set_rotation_gate`]); 1 when built.
     rotation_gate: f64,
@@ -244,8 +253,7 @@ impl PoseNet {
             recurrent,
             regressor,
             mask_decoder,
-            scales: Tensor::from_slice(&dof_scales(config).map(|v| v as f32))
-                .f_to_device(path.device())?,
+            scales: gated_scales(config, 1.0, path.device())?,
             rotation_gate: 1.0,
             config: config.clone(),
         })
@@ -267,11 +275,7 @@ impl PoseNet {
         if gate == self.rotation_gate {
             return Ok(());
         }
-        let mut s = dof_scales(&self.config);
-        for v in &mut s[..3] {
-            *v *= gate;
-        }
-        self.scales = Tensor::from_slice(&s.map(|v| v as f32)).f_to_device(self.scales.device())?;
+        self.scales = gated_scales(&self.config, gate, self.scales.device())?;
         self.rotation_gate = gate;
         Ok(())
     }
