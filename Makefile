@@ -92,7 +92,7 @@ demo: build
 
 # `make reproduce-synthetic`: the five ablation variants on the embedded world at 128x416 (data/synth,
 # KITTI trajectories, the first 300 frames of 00-10); resumable (rerun to continue). On CPU (the default) every variant takes its
-# sizes and schedule from configs/synthetic-cpu.toml (small networks, 1500 steps) and only its [method]
+# sizes and schedule from configs/synthetic-cpu.toml (small networks, 600 steps) and only its [method]
 # from configs/<variant>.toml; PAPER=1 trains the paper-size networks of configs/<variant>.toml instead
 # (20000 steps; meant for a GPU, DEVICE=cuda). SYNTH_STEPS=N overrides the number of steps.
 SYNTH_DATA := data/synth

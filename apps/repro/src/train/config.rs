@@ -689,8 +689,7 @@ mod tests {
         );
         assert_eq!(m("demo"), m("complete"));
         assert_eq!(m("synthetic-cpu"), m("complete"));
-        // The CPU preset of `make reproduce-synthetic` is the demo at 128x416 on data/synth, with a
-        // forward-only warm-up (in [optim], so `repro ablation --base` gives it to every variant).
+        // The CPU preset of `make reproduce-synthetic` is the demo at 128x416 on data/synth.
         let get = |n: &str| &seen.iter().find(|(k, _)| *k == n).unwrap().1;
         let (demo, cpu) = (get("demo"), get("synthetic-cpu"));
         assert_eq!((cpu.data.height, cpu.data.width), (128, 416));
@@ -724,10 +723,9 @@ mod tests {
         cpu_recipe.rotation_warmup = demo.recipe.rotation_warmup.clone();
         assert_eq!(cpu_recipe, demo.recipe);
         assert_eq!(cpu.experimental, demo.experimental);
-        assert!(cpu.optim.backward_start_step > 0);
-        let mut cpu_optim = cpu.optim.clone();
-        cpu_optim.backward_start_step = demo.optim.backward_start_step;
-        assert_eq!(cpu_optim, demo.optim);
+        // The demo's schedule: the three seeds of docs/RESULTS.md sections E and F ran it.
+        assert_eq!(cpu.optim, demo.optim);
+        assert_eq!(cpu.run.steps, demo.run.steps);
         for (name, cfg) in &seen {
             assert!(cfg.method.forward_gan, "{name}");
             if *name != "demo" && *name != "synthetic-cpu" {
@@ -749,14 +747,18 @@ mod tests {
     #[test]
     fn ablation_base_keeps_its_schedule_and_takes_the_variant_switches() {
         let load = |n: &str| TrainConfig::load(&configs_dir().join(format!("{n}.toml"))).unwrap();
-        let (base, cycle) = (load("synthetic-cpu"), load("cycle"));
+        let (mut base, cycle) = (load("synthetic-cpu"), load("cycle"));
+        // A base with a forward-only warm-up gives it to the variant (the schedule is the base's).
         assert_eq!(cycle.optim.backward_start_step, 0);
+        base.optim.backward_start_step = 100;
         let c = base.with_variant(&cycle);
         assert_eq!(c.run.name, "cycle");
         assert_eq!(c.method, cycle.method);
         assert!(!c.method.robust_losses && c.method.backward_half);
         assert_eq!(c.optim, base.optim);
         assert_eq!(c.optim.backward_start_step, 100);
+        assert_ne!(cycle.run.steps, base.run.steps);
+        assert_eq!(c.run.steps, base.run.steps);
         assert_eq!((c.data.height, c.data.width), (128, 416));
         // The base's rotation warm-up goes with its rotation scale to every variant but zhan's.
         assert!(cycle.recipe.rotation_warmup.is_empty());
