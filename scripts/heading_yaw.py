@@ -10,6 +10,13 @@ x-z plane, atan2(t_x, t_z)), the least-squares factor k of heading = k * yaw for
 correlation of its heading and yaw) and for the truth, and the standard deviation of the heading error in
 degrees. A factor equal for every sequence with a correlation of 1.00 says the network infers the heading
 from its yaw instead of observing the sideways motion (docs/RESULTS.md sections D and E).
+
+A second line per sequence is about the size of the translation: the correlation of predicted and true
+speed (|t| per frame), each speed's coefficient of variation (std / mean), and the lever L of
+t_x = L * yaw (least squares, metres) for the truth and for the prediction with its speeds rescaled to
+the truth's mean. A car's camera ahead of its rear axle moves sideways by about L * yaw whatever the
+speed, so the true heading / yaw is about L / |t|: a network that does not see its speed cannot get
+the heading right (docs/RESULTS.md section F).
 """
 import sys
 
@@ -23,10 +30,14 @@ def load(path):
     return poses
 
 
-def yaw_and_heading(poses):
+def motions(poses):
     rel = np.linalg.inv(poses[:-1]) @ poses[1:]
     yaw = np.arctan2(rel[:, 0, 2], rel[:, 2, 2])
-    t = rel[:, :3, 3]
+    return yaw, rel[:, :3, 3]
+
+
+def yaw_and_heading(poses):
+    yaw, t = motions(poses)
     return yaw, np.arctan2(t[:, 0], t[:, 2])
 
 
@@ -52,6 +63,15 @@ def main(argv):
             f"{seq}: yaw corr {corr(yp, yg):.2f}, heading corr {corr(hp, hg):.2f}, "
             f"predicted k {factor(yp, hp):.2f} (corr {corr(yp, hp):.2f}), true k {factor(yg, hg):.2f}, "
             f"heading error std {np.degrees((hp - hg).std()):.2f} deg"
+        )
+        _, tp = motions(pred)
+        _, tg = motions(gt)
+        sp, sg = np.linalg.norm(tp, axis=1), np.linalg.norm(tg, axis=1)
+        tp = tp * (sg.mean() / sp.mean())
+        print(
+            f"    speed corr {corr(sp, sg):.2f}, speed cv predicted {sp.std() / sp.mean():.2f} / true "
+            f"{sg.std() / sg.mean():.2f}, lever L of t_x = L * yaw: predicted {factor(yp, tp[:, 0]):.2f} m, "
+            f"true {factor(yg, tg[:, 0]):.2f} m"
         )
 
 
