@@ -12,7 +12,7 @@ degrees. A factor equal for every sequence with a correlation of 1.00 says the n
 from its yaw instead of observing the sideways motion (docs/RESULTS.md sections D and E).
 
 A second line per sequence is about the size of the translation: the correlation of predicted and true
-speed (|t| per frame), each speed's coefficient of variation (std / mean), and the lever L of
+speed (|t| per frame), each speed's coefficient of variation (std / mean), the true mean speed, and the lever L of
 t_x = L * yaw (least squares, metres) for the truth and for the prediction with its speeds rescaled to
 the truth's mean. A car's camera ahead of its rear axle moves sideways by about L * yaw whatever the
 speed, so the true heading / yaw is about L / |t|: a network that does not see its speed cannot get
@@ -31,14 +31,11 @@ def load(path):
 
 
 def motions(poses):
+    """Yaw, heading and translation of the frame-to-frame motions T_i^-1 T_i+1."""
     rel = np.linalg.inv(poses[:-1]) @ poses[1:]
     yaw = np.arctan2(rel[:, 0, 2], rel[:, 2, 2])
-    return yaw, rel[:, :3, 3]
-
-
-def yaw_and_heading(poses):
-    yaw, t = motions(poses)
-    return yaw, np.arctan2(t[:, 0], t[:, 2])
+    t = rel[:, :3, 3]
+    return yaw, np.arctan2(t[:, 0], t[:, 2]), t
 
 
 def main(argv):
@@ -50,8 +47,8 @@ def main(argv):
         gt = load(f"{gt_dir}/{seq}.txt")[: len(pred)]
         if len(gt) != len(pred):
             sys.exit(f"{gt_dir}/{seq}.txt has {len(gt)} poses, fewer than the prediction's {len(pred)}")
-        yp, hp = yaw_and_heading(pred)
-        yg, hg = yaw_and_heading(gt)
+        yp, hp, tp = motions(pred)
+        yg, hg, tg = motions(gt)
 
         def factor(y, h):
             return float(y @ h / (y @ y))
@@ -64,13 +61,11 @@ def main(argv):
             f"predicted k {factor(yp, hp):.2f} (corr {corr(yp, hp):.2f}), true k {factor(yg, hg):.2f}, "
             f"heading error std {np.degrees((hp - hg).std()):.2f} deg"
         )
-        _, tp = motions(pred)
-        _, tg = motions(gt)
         sp, sg = np.linalg.norm(tp, axis=1), np.linalg.norm(tg, axis=1)
         tp = tp * (sg.mean() / sp.mean())
         print(
             f"    speed corr {corr(sp, sg):.2f}, speed cv predicted {sp.std() / sp.mean():.2f} / true "
-            f"{sg.std() / sg.mean():.2f}, lever L of t_x = L * yaw: predicted {factor(yp, tp[:, 0]):.2f} m, "
+            f"{sg.std() / sg.mean():.2f} (true mean {sg.mean():.2f} m per frame), lever L of t_x = L * yaw: predicted {factor(yp, tp[:, 0]):.2f} m, "
             f"true {factor(yg, tg[:, 0]):.2f} m"
         )
 
