@@ -470,6 +470,15 @@ impl TrainConfig {
 
     /// Checks ranges that serde cannot.
     pub fn validate(&self) -> Result<()> {
+        self.validate_data()?;
+        self.validate_model()?;
+        self.validate_floats()?;
+        self.validate_schedule()?;
+        self.validate_combinations()
+    }
+
+    /// `[data]`: image size, snippet length, batch size and stride.
+    fn validate_data(&self) -> Result<()> {
         let d = &self.data;
         if d.height % 32 != 0 || d.width % 32 != 0 || d.height == 0 || d.width == 0 {
             bail!(
@@ -484,6 +493,11 @@ impl TrainConfig {
         if d.batch_size == 0 || d.frame_stride == 0 {
             bail!("data.batch_size and data.frame_stride must be >= 1");
         }
+        Ok(())
+    }
+
+    /// `[model]`'s integer keys (and `haze.dark_patch`).
+    fn validate_model(&self) -> Result<()> {
         let m = &self.model;
         for (name, l) in [
             ("depth_layers", m.depth_layers),
@@ -528,6 +542,15 @@ impl TrainConfig {
                 m.disc_width
             );
         }
+        if !(1..=4).contains(&m.scales) {
+            bail!("model.scales must be in 1..=4, got {}", m.scales);
+        }
+        Ok(())
+    }
+
+    /// Every float key: finite and inside its range.
+    fn validate_floats(&self) -> Result<()> {
+        let m = &self.model;
         // Every float key: finite, and inside its range (NaN fails every comparison, so each check
         // is written as "is inside", never as "is outside").
         let o = &self.optim;
@@ -581,6 +604,12 @@ impl TrainConfig {
                 bail!("{key} must be {range}, got {v}");
             }
         }
+        Ok(())
+    }
+
+    /// The learning-rate decay points and `[run]`'s counts.
+    fn validate_schedule(&self) -> Result<()> {
+        let o = &self.optim;
         if let Some(f) = o
             .lr_decay_at
             .iter()
@@ -594,6 +623,22 @@ impl TrainConfig {
                 o.lr_decay_at
             );
         }
+        for (key, v) in [
+            ("run.steps", self.run.steps),
+            ("run.checkpoint_every", self.run.checkpoint_every),
+            ("run.log_every", self.run.log_every),
+        ] {
+            if v == 0 {
+                bail!("{key} must be >= 1, got 0");
+            }
+        }
+        Ok(())
+    }
+
+    /// Settings that only make sense together: the recipe against the snippet, the comparison
+    /// presets' losses against the data and the depth unit, GeoNet's second stage against the scales.
+    fn validate_combinations(&self) -> Result<()> {
+        let (d, m, l, f) = (&self.data, &self.model, &self.loss, &self.flow);
         self.recipe.validate(d.snippet_length)?;
         if l.feature > 0.0 && (m.scales < 2 || self.recipe.full_resolution_scales) {
             bail!(
@@ -622,21 +667,6 @@ impl TrainConfig {
                     "[flow] steps > 0: the flow losses run at each scale's own size, set recipe.full_resolution_scales = false"
                 );
             }
-        }
-        if !(1..=4).contains(&m.scales) {
-            bail!("model.scales must be in 1..=4, got {}", m.scales);
-        }
-        for (key, v) in [
-            ("run.steps", self.run.steps),
-            ("run.checkpoint_every", self.run.checkpoint_every),
-            ("run.log_every", self.run.log_every),
-        ] {
-            if v == 0 {
-                bail!("{key} must be >= 1, got 0");
-            }
-        }
-        if self.method.backward_half && !self.method.forward_gan && self.loss.gan > 0.0 {
-            // Allowed, but the GAN term is then only on the backward half; keep it explicit.
         }
         Ok(())
     }

@@ -91,53 +91,61 @@ pub struct FlowEpe {
     pub full: f64,
 }
 
+impl Subset {
+    /// The first `cfg.run.eval_frames` frames (all when 0) of test sequence `name` at the training size,
+    /// every `DEPTH_STRIDE`-th frame's ground-truth depth, and the ground-truth snippets inside them.
+    fn load(cfg: &TrainConfig, root: &Path, name: &str) -> Result<Self> {
+        let (h, w) = (cfg.data.height, cfg.data.width);
+        let seq = SequenceFiles::open(root, name, &cfg.data.camera)?;
+        let (Some(poses), Some(times_path), Some(depth_dir)) =
+            (&seq.poses, &seq.times, &seq.depth_dir)
+        else {
+            bail!(
+                "learning curve: test sequence {name} of {} needs poses, times.txt and depth/",
+                root.display()
+            );
+        };
+        let mut seq = seq.clone();
+        let n = match cfg.run.eval_frames {
+            0 => seq.images.len(),
+            m => m.min(seq.images.len()),
+        };
+        if n < SNIPPET_LENGTH {
+            bail!("learning curve: sequence {name} has {n} frames, fewer than {SNIPPET_LENGTH}");
+        }
+        seq.images.truncate(n);
+        let (_, frames) = load_frames(&seq, h, w, 1)?;
+        let times = read_times(times_path)?;
+        let gt = read_kitti_poses(poses)?;
+        let snippets = sfmlearner_gt_snippets(&gt, &times, times_path, SNIPPET_LENGTH)?
+            .into_iter()
+            .filter(|s| s.first_frame + SNIPPET_LENGTH <= n)
+            .collect();
+        let mut depth = Vec::new();
+        for i in (0..n).step_by(DEPTH_STRIDE) {
+            let file = depth_dir.join(seq.images[i].file_name().context("frame name")?);
+            depth.push((i, file.clone(), read_depth_png(&file)?));
+        }
+        Ok(Subset {
+            name: name.to_string(),
+            frames,
+            depth,
+            snippets,
+            times,
+        })
+    }
+}
+
 impl CurveData {
     /// Loads the first `cfg.run.eval_frames` frames (all when 0) of each test sequence of `root`,
     /// their ground-truth depth and snippets.
     pub fn load(cfg: &TrainConfig, root: &Path) -> Result<Self> {
-        let (h, w) = (cfg.data.height, cfg.data.width);
-        let mut subsets = Vec::new();
-        for name in &cfg.data.test_sequences {
-            let seq = SequenceFiles::open(root, name, &cfg.data.camera)?;
-            let (Some(poses), Some(times_path), Some(depth_dir)) =
-                (&seq.poses, &seq.times, &seq.depth_dir)
-            else {
-                bail!(
-                    "learning curve: test sequence {name} of {} needs poses, times.txt and depth/",
-                    root.display()
-                );
-            };
-            let mut seq = seq.clone();
-            let n = match cfg.run.eval_frames {
-                0 => seq.images.len(),
-                m => m.min(seq.images.len()),
-            };
-            if n < SNIPPET_LENGTH {
-                bail!(
-                    "learning curve: sequence {name} has {n} frames, fewer than {SNIPPET_LENGTH}"
-                );
-            }
-            seq.images.truncate(n);
-            let (_, frames) = load_frames(&seq, h, w, 1)?;
-            let times = read_times(times_path)?;
-            let gt = read_kitti_poses(poses)?;
-            let snippets = sfmlearner_gt_snippets(&gt, &times, times_path, SNIPPET_LENGTH)?
-                .into_iter()
-                .filter(|s| s.first_frame + SNIPPET_LENGTH <= n)
-                .collect();
-            let mut depth = Vec::new();
-            for i in (0..n).step_by(DEPTH_STRIDE) {
-                let file = depth_dir.join(seq.images[i].file_name().context("frame name")?);
-                depth.push((i, file.clone(), read_depth_png(&file)?));
-            }
-            subsets.push(Subset {
-                name: name.clone(),
-                frames,
-                depth,
-                snippets,
-                times,
-            });
-        }
+        let subsets = cfg
+            .data
+            .test_sequences
+            .iter()
+            .map(|name| Subset::load(cfg, root, name))
+            .collect::<Result<Vec<_>>>()?;
         Ok(Self {
             subsets,
             depth_cfg: DepthEvalConfig {
@@ -225,6 +233,35 @@ impl CurveData {
     }
 }
 
+/// The ground-truth depth of each `(target, source)` frame pair's target at `h` x `w` (nearest)
+/// and the motion `T_src<-tgt = P_src^-1 P_tgt` from the camera-to-world `poses`: (P, 1, h, w) and
+/// (P, 4, 4).
+fn gt_depth_and_motion(
+    seq: &SequenceFiles,
+    depth_dir: &Path,
+    poses: &[Matrix4<f64>],
+    pairs: &[(usize, usize)],
+    (h, w): (i64, i64),
+    name: &str,
+) -> Result<(Tensor, Tensor)> {
+    let (mut depth, mut motion) = (Vec::new(), Vec::new());
+    for &(tgt, src) in pairs {
+        let file = depth_dir.join(seq.images[tgt].file_name().context("frame name")?);
+        let d = read_depth_png(&file)?;
+        let t = Tensor::from_slice(d.data())
+            .view([1, 1, d.height() as i64, d.width() as i64])
+            .upsample_nearest2d([h, w], None, None);
+        depth.push(t);
+        let (Some(pt), Some(ps)) = (poses.get(tgt), poses.get(src)) else {
+            bail!("flow diagnostic: sequence {name} has no pose for frame {tgt} or {src}");
+        };
+        let m = wcpu::invert(ps) * pt;
+        let v: Vec<f32> = m.transpose().as_slice().iter().map(|&x| x as f32).collect();
+        motion.push(Tensor::from_slice(&v).view([1, 4, 4]));
+    }
+    Ok((Tensor::cat(&depth, 0), Tensor::cat(&motion, 0)))
+}
+
 impl FlowProbe {
     /// Loads the probe of `cfg` from `root`; `None` without a second stage or with
     /// `epe_snippets = 0`.
@@ -268,33 +305,18 @@ impl FlowProbe {
         let span = (count - 1).max(1);
         let starts: Vec<usize> = (0..count).map(|i| i * (n - l) / span).collect();
         let arr = Arrangement::new(cfg.recipe.target, l as i64);
-        let (mut depth, mut motion) = (Vec::new(), Vec::new());
-        for &(src, _) in &arr.sources {
-            for &s0 in &starts {
-                for i in 0..arr.count {
-                    let tgt = s0 + (arr.first + i) as usize;
-                    let src = s0 + (src + i) as usize;
-                    let file = depth_dir.join(seq.images[tgt].file_name().context("frame name")?);
-                    let d = read_depth_png(&file)?;
-                    let t = Tensor::from_slice(d.data())
-                        .view([1, 1, d.height() as i64, d.width() as i64])
-                        .upsample_nearest2d([h, w], None, None);
-                    depth.push(t);
-                    let (pt, ps) = (poses.get(tgt), poses.get(src));
-                    let (Some(pt), Some(ps)) = (pt, ps) else {
-                        bail!(
-                            "flow diagnostic: sequence {name} has no pose for frame {tgt} or {src}"
-                        );
-                    };
-                    let m = wcpu::invert(ps) * pt;
-                    let v: Vec<f32> = m.transpose().as_slice().iter().map(|&x| x as f32).collect();
-                    motion.push(Tensor::from_slice(&v).view([1, 4, 4]));
-                }
-            }
-        }
-        let depth = Tensor::cat(&depth, 0);
+        let pairs: Vec<(usize, usize)> = arr
+            .sources
+            .iter()
+            .flat_map(|&(src, _)| {
+                starts.iter().flat_map(move |&s0| {
+                    (0..arr.count)
+                        .map(move |i| (s0 + (arr.first + i) as usize, s0 + (src + i) as usize))
+                })
+            })
+            .collect();
+        let (depth, motion) = gt_depth_and_motion(&seq, depth_dir, &poses, &pairs, (h, w), name)?;
         let p = depth.size()[0];
-        let motion = Tensor::cat(&motion, 0);
         let k_p = k.unsqueeze(0).expand([p, 3, 3], false).contiguous();
         let gt = rigid_flow(&depth.clamp_min(1e-3), &motion, &k_p)?;
         let inside = flow_warp(&depth, &gt)?.valid;

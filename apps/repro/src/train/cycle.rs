@@ -35,7 +35,7 @@ use super::config::TrainConfig;
 use super::extras::{disparity_diagnostics, multitask_terms, pose_diagnostics, yaw_diagnostics};
 use super::half::{HalfLoss, HalfOutput, HalfScale, half_cycle};
 use super::levels::{self, Level};
-use super::model::Networks;
+use super::model::{DepthOutput, Networks};
 use super::recipe::{BatchNormMode, SmoothnessForm, Target};
 use crate::eval::refine::{RefineOptions, refine_motions};
 
@@ -597,20 +597,34 @@ fn judge(
     Ok(out)
 }
 
-/// The generator forward of one batch (both halves as configured) and its Eq. 13 terms.
-pub fn generator_pass(
-    cfg: &TrainConfig,
-    nets: &Networks,
-    batch: &Batch,
-    calls: &mut ModuleCalls,
-) -> Result<GeneratorPass> {
+/// The networks' forward on a batch and the forward half built on it: everything later terms read.
+struct ForwardPass {
+    /// Batch size, snippet length and image size.
+    b: i64,
+    l: i64,
+    h: i64,
+    w: i64,
+    /// The snippets' frames flattened (B L, 3, H, W), the depth net's input.
+    flat: Tensor,
+    depth_out: DepthOutput,
+    pose_f: fogvo_nets::PoseOutput,
+    /// `p_f` of every pair (B (L-1), 6) and its transforms T(p_f) (B, L-1, 4, 4).
+    p_f: Tensor,
+    t_pairs: Tensor,
+    levels: Vec<Level>,
+    arr: Arrangement,
+    half: HalfOutput,
+}
+
+/// One depth forward for every frame, the forward half's pose from the BiLSTM over the snippet,
+/// the per-scale levels and the forward half.
+fn forward_pass(cfg: &TrainConfig, nets: &Networks, batch: &Batch) -> Result<ForwardPass> {
     let size = batch.frames.size();
     if size.len() != 5 || size[2] != 3 || size[1] < 2 {
         bail!("batch.frames must be (B, L >= 2, 3, H, W), got {size:?}");
     }
     let (b, l, h, w) = (size[0], size[1], size[3], size[4]);
     let flat = batch.frames.reshape([b * l, 3, h, w]);
-    // One depth forward for every frame; the forward half's pose from the BiLSTM over the snippet.
     let depth_out = nets
         .generator
         .depth
@@ -625,84 +639,152 @@ pub fn generator_pass(
     let t_pairs = se3::pose_vec_to_matrix(&p_f)?.view([b, l - 1, 4, 4]);
     let levels = levels::build(cfg, batch, &depth_out.disparities, &pose_f.masks)?;
     let arr = Arrangement::new(cfg.recipe.target, l);
-    let fwd = forward_half(cfg, &arr, &levels, &t_pairs)?;
-    let mut diagnostics = BTreeMap::new();
-    diagnostics.insert(
-        "photometric_fwd".to_string(),
-        fwd.photometric.double_value(&[]),
-    );
-    if let Some(a) = fwd.auto_masked {
-        diagnostics.insert("auto_masked".to_string(), a);
+    let half = forward_half(cfg, &arr, &levels, &t_pairs)?;
+    Ok(ForwardPass {
+        b,
+        l,
+        h,
+        w,
+        flat,
+        depth_out,
+        pose_f,
+        p_f,
+        t_pairs,
+        levels,
+        arr,
+        half,
+    })
+}
+
+impl ForwardPass {
+    /// The forward half's targets at scale 0.
+    fn target0(&self) -> Tensor {
+        self.levels[0].frames(self.arr.first, self.arr.count)
     }
-    disparity_diagnostics(&depth_out.disparities, &mut diagnostics);
-    pose_diagnostics("fwd", &p_f, &mut diagnostics);
-    let fwd_target0 = levels[0].frames(arr.first, arr.count);
-    let mut judged = vec![(
-        fwd_target0.shallow_clone(),
-        fwd.warped[0][arr.synth].shallow_clone(),
-        fwd.valid[0][arr.synth].shallow_clone(),
-    )];
-    let mut terms = LossTerms {
-        photometric: Some(fwd.photometric.shallow_clone()),
-        mask_reg: cfg
-            .method
-            .explainability_mask
-            .then(|| fwd.mask_reg.shallow_clone()),
-        gradient: fwd.gradient.as_ref().map(|g| g.shallow_clone()),
-        ..LossTerms::default()
-    };
-    let mut synthesised_b = None;
-    if cfg.method.backward_half {
-        calls.backward_pose += 1;
-        calls.backward_warp += levels.len();
-        let bwd = backward_half(
-            cfg,
-            nets,
-            &arr,
-            &levels,
-            &fwd,
-            &pose_f.poses,
-            &mut diagnostics,
-        )?;
-        diagnostics.insert(
-            "photometric_bwd".to_string(),
-            bwd.half.photometric.double_value(&[]),
+
+    /// The (real, synthesised, valid) triple the discriminator and L_per judge.
+    fn judged(&self) -> (Tensor, Tensor, Tensor) {
+        let s = self.arr.synth;
+        (
+            self.target0(),
+            self.half.warped[0][s].shallow_clone(),
+            self.half.valid[0][s].shallow_clone(),
+        )
+    }
+
+    /// The forward half's photometric error, auto-mask share, disparity and pose statistics.
+    fn diagnostics(&self) -> BTreeMap<String, f64> {
+        let mut d = BTreeMap::new();
+        d.insert(
+            "photometric_fwd".to_string(),
+            self.half.photometric.double_value(&[]),
         );
-        let add = |a: &Option<Tensor>, b: &Tensor| a.as_ref().map(|a| a + b);
-        terms.photometric = add(&terms.photometric, &bwd.half.photometric);
-        terms.mask_reg = add(&terms.mask_reg, &bwd.half.mask_reg);
-        if let (Some(g), Some(gb)) = (terms.gradient.as_ref(), bwd.half.gradient.as_ref()) {
-            terms.gradient = Some(g + gb);
+        if let Some(a) = self.half.auto_masked {
+            d.insert("auto_masked".to_string(), a);
         }
-        synthesised_b = Some(
-            bwd.half.warped[0][0]
-                .detach()
-                .get(0)
-                .to_device(tch::Device::Cpu),
-        );
-        judged.push((
-            bwd.target0,
-            bwd.half.warped[0][0].shallow_clone(),
-            bwd.half.valid[0][0].shallow_clone(),
-        ));
-        terms.cycle = Some(bwd.cycle);
+        disparity_diagnostics(&self.depth_out.disparities, &mut d);
+        pose_diagnostics("fwd", &self.p_f, &mut d);
+        d
     }
-    let j = judge(cfg, nets, &judged, calls)?;
-    terms.gan = j.gan;
-    terms.perceptual = j.perceptual;
-    terms.smoothness = Some(smoothness(cfg, &levels)?);
+
+    /// The forward half's Eq. 13 terms: photometric, L_reg(M) with the explainability mask, L_gra.
+    fn terms(&self, cfg: &TrainConfig) -> LossTerms {
+        LossTerms {
+            photometric: Some(self.half.photometric.shallow_clone()),
+            mask_reg: cfg
+                .method
+                .explainability_mask
+                .then(|| self.half.mask_reg.shallow_clone()),
+            gradient: self.half.gradient.as_ref().map(|g| g.shallow_clone()),
+            ..LossTerms::default()
+        }
+    }
+}
+
+/// Runs the backward half and adds its terms: its photometric, L_reg and L_gra to the forward
+/// half's, L_cyc, and its (real, synthesised) pair to `judged`. Returns Î_cur for the sample.
+fn add_backward_half(
+    cfg: &TrainConfig,
+    nets: &Networks,
+    f: &ForwardPass,
+    calls: &mut ModuleCalls,
+    out: &mut Terms,
+) -> Result<Tensor> {
+    calls.backward_pose += 1;
+    calls.backward_warp += f.levels.len();
+    let bwd = backward_half(
+        cfg,
+        nets,
+        &f.arr,
+        &f.levels,
+        &f.half,
+        &f.pose_f.poses,
+        &mut out.diagnostics,
+    )?;
+    out.diagnostics.insert(
+        "photometric_bwd".to_string(),
+        bwd.half.photometric.double_value(&[]),
+    );
+    let t = &mut out.terms;
+    let add = |a: &Option<Tensor>, b: &Tensor| a.as_ref().map(|a| a + b);
+    t.photometric = add(&t.photometric, &bwd.half.photometric);
+    t.mask_reg = add(&t.mask_reg, &bwd.half.mask_reg);
+    if let (Some(g), Some(gb)) = (t.gradient.as_ref(), bwd.half.gradient.as_ref()) {
+        t.gradient = Some(g + gb);
+    }
+    t.cycle = Some(bwd.cycle);
+    let synthesised = &bwd.half.warped[0][0];
+    out.judged.push((
+        bwd.target0,
+        synthesised.shallow_clone(),
+        bwd.half.valid[0][0].shallow_clone(),
+    ));
+    Ok(synthesised.detach().get(0).to_device(tch::Device::Cpu))
+}
+
+/// The terms of a step while they are being summed, with what the judge and the log read.
+struct Terms {
+    terms: LossTerms,
+    diagnostics: BTreeMap<String, f64>,
+    /// (real, synthesised, valid) images for the GAN and perceptual terms, one per half.
+    judged: Vec<(Tensor, Tensor, Tensor)>,
+}
+
+/// The geometric terms the comparison presets add (each only when its weight is positive): the
+/// rotation teacher, Vid2Depth's L_3D, Zhan et al.'s stereo and feature reconstruction; and the
+/// yaw watch when the batch has ground-truth poses.
+fn add_geometry_terms(
+    cfg: &TrainConfig,
+    nets: &Networks,
+    batch: &Batch,
+    f: &ForwardPass,
+    out: &mut Terms,
+) -> Result<()> {
     let mut w_star = None;
     if cfg.loss.teacher > 0.0 {
-        let (loss, w) = rotation_teacher(cfg, &levels, &p_f, &t_pairs)?;
-        terms.teacher = Some(loss);
+        let (loss, w) = rotation_teacher(cfg, &f.levels, &f.p_f, &f.t_pairs)?;
+        out.terms.teacher = Some(loss);
         w_star = Some(w);
     }
     if let Some(gt) = &batch.gt_poses {
-        yaw_diagnostics(gt, &p_f, w_star.as_ref(), &mut diagnostics);
+        yaw_diagnostics(gt, &f.p_f, w_star.as_ref(), &mut out.diagnostics);
     }
     if cfg.loss.icp > 0.0 {
-        terms.icp = Some(point_cloud_loss(cfg, &arr, &levels, &t_pairs)?);
+        out.terms.icp = Some(point_cloud_loss(cfg, &f.arr, &f.levels, &f.t_pairs)?);
     }
+    add_stereo_terms(cfg, nets, batch, f, &mut out.terms)
+}
+
+/// Zhan et al.'s left-right photometric term and deep-feature reconstruction (`[loss] stereo`,
+/// `feature`), with the stereo transforms of the batch's baselines.
+fn add_stereo_terms(
+    cfg: &TrainConfig,
+    nets: &Networks,
+    batch: &Batch,
+    f: &ForwardPass,
+    terms: &mut LossTerms,
+) -> Result<()> {
+    let (b, l, h, w) = (f.b, f.l, f.h, f.w);
     let t_stereo = match (&batch.right_frames, &batch.baselines) {
         (Some(_), Some(bl)) => Some(stereo_transforms(
             bl,
@@ -716,7 +798,7 @@ pub fn generator_pass(
         let t = t_stereo
             .as_ref()
             .context("loss.stereo needs a stereo batch (data.stereo = true)")?;
-        let st = stereo_half(cfg, &levels, l, t)?
+        let st = stereo_half(cfg, &f.levels, l, t)?
             .context("loss.stereo needs the right images at every scale")?;
         terms.stereo = Some(st.photometric);
     }
@@ -732,34 +814,60 @@ pub fn generator_pass(
         let right = right_features.as_ref().zip(t_stereo.as_ref());
         terms.feature = Some(feature_reconstruction(
             cfg,
-            &arr,
-            &levels,
-            &t_pairs,
-            &depth_out.features,
+            &f.arr,
+            &f.levels,
+            &f.t_pairs,
+            &f.depth_out.features,
             right,
             l,
         )?);
     }
+    Ok(())
+}
+
+/// The generator forward of one batch (both halves as configured) and its Eq. 13 terms.
+pub fn generator_pass(
+    cfg: &TrainConfig,
+    nets: &Networks,
+    batch: &Batch,
+    calls: &mut ModuleCalls,
+) -> Result<GeneratorPass> {
+    let f = forward_pass(cfg, nets, batch)?;
+    let mut out = Terms {
+        terms: f.terms(cfg),
+        diagnostics: f.diagnostics(),
+        judged: vec![f.judged()],
+    };
+    let synthesised_b = if cfg.method.backward_half {
+        Some(add_backward_half(cfg, nets, &f, calls, &mut out)?)
+    } else {
+        None
+    };
+    let j = judge(cfg, nets, &out.judged, calls)?;
+    out.terms.gan = j.gan;
+    out.terms.perceptual = j.perceptual;
+    out.terms.smoothness = Some(smoothness(cfg, &f.levels)?);
+    add_geometry_terms(cfg, nets, batch, &f, &mut out)?;
     let multitask = if cfg.method.multitask_depth {
-        let mt = multitask_terms(cfg, nets, &flat, &depth_out, &levels)?;
-        terms.rec = Some(mt.rec.shallow_clone());
-        terms.aux = Some(mt.aux.shallow_clone());
+        let mt = multitask_terms(cfg, nets, &f.flat, &f.depth_out, &f.levels)?;
+        out.terms.rec = Some(mt.rec.shallow_clone());
+        out.terms.aux = Some(mt.aux.shallow_clone());
         Some(mt)
     } else {
         None
     };
     let cpu = |t: &Tensor| t.detach().get(0).to_device(tch::Device::Cpu);
     let sample = Sample {
-        target: cpu(&fwd_target0),
-        synthesised: cpu(&fwd.warped[0][arr.synth]),
+        target: cpu(&f.target0()),
+        synthesised: cpu(&f.half.warped[0][f.arr.synth]),
         synthesised_b,
-        disparity: cpu(&levels[0].disp_native.narrow(0, arr.first, 1)),
+        disparity: cpu(&f.levels[0].disp_native.narrow(0, f.arr.first, 1)),
         transmission: multitask.as_ref().map(|m| m.transmission.shallow_clone()),
         clear: multitask.as_ref().map(|m| m.clear.shallow_clone()),
     };
     Ok(GeneratorPass {
-        terms,
-        diagnostics,
+        terms: out.terms,
+        diagnostics: out.diagnostics,
         d_pairs: j.d_pairs,
         sample,
     })

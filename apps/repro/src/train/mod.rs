@@ -521,22 +521,15 @@ pub fn run(args: &TrainArgs) -> Result<TrainSummary> {
     };
     let start = trainer.step;
     let mut log = JsonlLog::open(&rd.log(), resumed)?;
-    log.write(&json!({
-        "event": if resumed.is_some() { "resume" } else { "start" },
-        "variant": cfg.run.name,
-        "step": start,
-        "device": format!("{device:?}"),
-        "data": dataset.describe(),
-        "steps": cfg.total_steps(),
-        "flow_steps": cfg.flow.steps,
-        "init": trainer.nets.init,
-        "weights": args.weights.as_ref().map(|p| p.display().to_string()),
-    }))?;
-    for (net, how) in &trainer.nets.init {
-        if how.starts_with("random") {
-            eprintln!("repro train: {net}: {how}");
-        }
-    }
+    log_start(
+        &mut log,
+        &cfg,
+        &trainer,
+        &dataset,
+        device,
+        args.weights.as_deref(),
+        resumed.is_some(),
+    )?;
     if start >= cfg.total_steps() {
         eprintln!(
             "repro train: {} already has {start} >= {} steps",
@@ -558,6 +551,50 @@ pub fn run(args: &TrainArgs) -> Result<TrainSummary> {
     )?;
     let ran = trainer.step - start;
     log.write(&json!({"event": "end", "step": trainer.step, "seconds": seconds}))?;
+    write_plots(&cfg, &rd)?;
+    let frames_per_step = (cfg.data.batch_size * cfg.data.snippet_length) as f64;
+    Ok(TrainSummary {
+        run_dir: out,
+        steps: trainer.step,
+        seconds,
+        frames_per_second: frames_per_step * ran as f64 / seconds.max(1e-9),
+        last_losses: last.values,
+        init: trainer.nets.init.clone(),
+    })
+}
+
+/// The log's start (or resume) event, with the networks' initialisation and the data; warns about
+/// random initialisation.
+fn log_start(
+    log: &mut JsonlLog,
+    cfg: &TrainConfig,
+    trainer: &Trainer,
+    dataset: &data::SnippetDataset,
+    device: Device,
+    weights: Option<&Path>,
+    resumed: bool,
+) -> Result<()> {
+    log.write(&json!({
+        "event": if resumed { "resume" } else { "start" },
+        "variant": cfg.run.name,
+        "step": trainer.step,
+        "device": format!("{device:?}"),
+        "data": dataset.describe(),
+        "steps": cfg.total_steps(),
+        "flow_steps": cfg.flow.steps,
+        "init": trainer.nets.init,
+        "weights": weights.map(|p| p.display().to_string()),
+    }))?;
+    for (net, how) in &trainer.nets.init {
+        if how.starts_with("random") {
+            eprintln!("repro train: {net}: {how}");
+        }
+    }
+    Ok(())
+}
+
+/// The training-loss and learning-curve plots of the run's log (a failed plot is a warning).
+fn write_plots(cfg: &TrainConfig, rd: &RunDir) -> Result<()> {
     let entries = rundir::read_jsonl(&rd.log())?;
     let title = format!("{}: training losses", cfg.run.name);
     if let Err(e) = crate::plots::training_curves(
@@ -571,15 +608,7 @@ pub fn run(args: &TrainArgs) -> Result<TrainSummary> {
     if let Err(e) = curve::plot(&rd.plots(), &cfg.run.name, &entries) {
         eprintln!("repro train: no learning-curve plot: {e:#}");
     }
-    let frames_per_step = (cfg.data.batch_size * cfg.data.snippet_length) as f64;
-    Ok(TrainSummary {
-        run_dir: out,
-        steps: trainer.step,
-        seconds,
-        frames_per_second: frames_per_step * ran as f64 / seconds.max(1e-9),
-        last_losses: last.values,
-        init: trainer.nets.init.clone(),
-    })
+    Ok(())
 }
 
 /// Steps `trainer` to `run.steps`: logs, samples, checkpoints, the learning curve. Returns the last

@@ -285,99 +285,22 @@ impl Networks {
                 POSE,
             )?,
         ));
-        let clear = if cfg.method.multitask_depth {
-            seed_for(seed, CLEAR);
-            let mut vs = VarStore::new(device);
-            let net = ClearImageNet::new(&vs.root(), &encdec(cfg, m.clear_layers)?)?;
-            init.push((
-                CLEAR.to_string(),
-                init_encoder(&mut vs, weights, m.clear_layers, m.encoder_width, CLEAR)?,
-            ));
-            Some((vs, net))
-        } else {
-            None
-        };
-        let disc = if cfg.method.forward_gan || cfg.method.backward_half {
-            seed_for(seed, DISC);
-            let vs = VarStore::new(device);
-            let dc = DiscriminatorConfig {
-                base_width: m.disc_width,
-                max_width: m.disc_max_width,
-                num_layers: m.disc_layers,
-                leaky_slope: LEAKY_SLOPE,
-            };
-            let net = Discriminator::new(&vs.root(), &dc)?;
-            init.push((
-                DISC.to_string(),
-                "random initialisation (GANVO-style discriminator)".to_string(),
-            ));
-            Some((vs, net))
-        } else {
-            None
-        };
-        let vgg = if cfg.method.robust_losses && cfg.loss.perceptual > 0.0 {
-            seed_for(seed, "vgg16");
-            let mut vs = VarStore::new(device);
-            let net = Vgg16Features::new(
-                &vs.root(),
-                &VggConfig {
-                    output_layer: cfg.loss.vgg_layer,
-                    base_width: m.vgg_width,
-                },
-            )?;
-            let file = if !cfg.loss.vgg_weights.is_empty() {
-                Some(std::path::PathBuf::from(&cfg.loss.vgg_weights))
-            } else {
-                weights
-                    .map(|d| d.join("vgg16.safetensors"))
-                    .filter(|f| f.is_file())
-            };
-            let how = match file {
-                Some(f) if m.vgg_width == 64 => {
-                    let opts = LoadOptions {
-                        store_prefix: "features.".into(),
-                        file_prefix: "features.".into(),
-                        strict: true,
-                        expand_input_channels: vec![],
-                    };
-                    let r = load_or_random(&mut vs, Some(&f), "vgg16", &opts)
-                        .with_context(|| format!("loading VGG-16 weights {}", f.display()))?;
-                    describe(&r)
-                }
-                Some(f) => format!(
-                    "random initialisation (vgg_width {} != 64; {} not used)",
-                    m.vgg_width,
-                    f.display()
-                ),
-                None => {
-                    "random initialisation (no VGG-16 weights given): L_per uses random features"
-                        .to_string()
-                }
-            };
-            vs.freeze();
-            init.push(("vgg16".to_string(), how));
-            Some((vs, net))
-        } else {
-            None
-        };
-        let flow = if cfg.flow.enabled() {
-            seed_for(seed, FLOW);
-            let vs = VarStore::new(device);
-            let ed = encdec(cfg, cfg.flow.layers)?;
-            let rc = ResFlowNetConfig {
-                encoder: ed.encoder,
-                decoder: ed.decoder,
-            };
-            let net = ResFlowNet::new(&vs.root(), &rc)?;
-            init.push((
-                FLOW.to_string(),
-                "random initialisation (12-channel stem: no torchvision file applies), zero residual heads"
-                    .to_string(),
-            ));
-            Some((vs, net))
-        } else {
-            None
-        };
+        let clear = cfg
+            .method
+            .multitask_depth
+            .then(|| build_clear(cfg, device, seed, weights, &mut init))
+            .transpose()?;
+        let disc = (cfg.method.forward_gan || cfg.method.backward_half)
+            .then(|| build_discriminator(cfg, device, seed, &mut init))
+            .transpose()?;
+        let vgg = (cfg.method.robust_losses && cfg.loss.perceptual > 0.0)
+            .then(|| build_vgg(cfg, device, seed, weights, &mut init))
+            .transpose()?;
+        let flow = cfg
+            .flow
+            .enabled()
+            .then(|| build_flow(cfg, device, seed, &mut init))
+            .transpose()?;
         Ok(Self {
             generator,
             clear,
@@ -437,4 +360,120 @@ impl Networks {
         super::checkpoint::load_net(dir, FLOW, vs)?;
         Ok(true)
     }
+}
+
+/// The clear-image net of the multi-task module (Eq. 3-4), with its encoder initialisation.
+fn build_clear(
+    cfg: &TrainConfig,
+    device: Device,
+    seed: u64,
+    weights: Option<&Path>,
+    init: &mut Vec<(String, String)>,
+) -> Result<(VarStore, ClearImageNet)> {
+    let m = &cfg.model;
+    seed_for(seed, CLEAR);
+    let mut vs = VarStore::new(device);
+    let net = ClearImageNet::new(&vs.root(), &encdec(cfg, m.clear_layers)?)?;
+    init.push((
+        CLEAR.to_string(),
+        init_encoder(&mut vs, weights, m.clear_layers, m.encoder_width, CLEAR)?,
+    ));
+    Ok((vs, net))
+}
+
+/// The GANVO-style discriminator shared by both halves (Eq. 7-9).
+fn build_discriminator(
+    cfg: &TrainConfig,
+    device: Device,
+    seed: u64,
+    init: &mut Vec<(String, String)>,
+) -> Result<(VarStore, Discriminator)> {
+    let m = &cfg.model;
+    seed_for(seed, DISC);
+    let vs = VarStore::new(device);
+    let dc = DiscriminatorConfig {
+        base_width: m.disc_width,
+        max_width: m.disc_max_width,
+        num_layers: m.disc_layers,
+        leaky_slope: LEAKY_SLOPE,
+    };
+    let net = Discriminator::new(&vs.root(), &dc)?;
+    init.push((
+        DISC.to_string(),
+        "random initialisation (GANVO-style discriminator)".to_string(),
+    ));
+    Ok((vs, net))
+}
+
+/// The frozen VGG-16 features of L_per (Eq. 12): torchvision weights when given at width 64, random otherwise (logged).
+fn build_vgg(
+    cfg: &TrainConfig,
+    device: Device,
+    seed: u64,
+    weights: Option<&Path>,
+    init: &mut Vec<(String, String)>,
+) -> Result<(VarStore, Vgg16Features)> {
+    let m = &cfg.model;
+    seed_for(seed, "vgg16");
+    let mut vs = VarStore::new(device);
+    let net = Vgg16Features::new(
+        &vs.root(),
+        &VggConfig {
+            output_layer: cfg.loss.vgg_layer,
+            base_width: m.vgg_width,
+        },
+    )?;
+    let file = if !cfg.loss.vgg_weights.is_empty() {
+        Some(std::path::PathBuf::from(&cfg.loss.vgg_weights))
+    } else {
+        weights
+            .map(|d| d.join("vgg16.safetensors"))
+            .filter(|f| f.is_file())
+    };
+    let how = match file {
+        Some(f) if m.vgg_width == 64 => {
+            let opts = LoadOptions {
+                store_prefix: "features.".into(),
+                file_prefix: "features.".into(),
+                strict: true,
+                expand_input_channels: vec![],
+            };
+            let r = load_or_random(&mut vs, Some(&f), "vgg16", &opts)
+                .with_context(|| format!("loading VGG-16 weights {}", f.display()))?;
+            describe(&r)
+        }
+        Some(f) => format!(
+            "random initialisation (vgg_width {} != 64; {} not used)",
+            m.vgg_width,
+            f.display()
+        ),
+        None => "random initialisation (no VGG-16 weights given): L_per uses random features"
+            .to_string(),
+    };
+    vs.freeze();
+    init.push(("vgg16".to_string(), how));
+    Ok((vs, net))
+}
+
+/// GeoNet's ResFlowNet (the `geonet` preset's second stage), zero residual heads.
+fn build_flow(
+    cfg: &TrainConfig,
+    device: Device,
+    seed: u64,
+    init: &mut Vec<(String, String)>,
+) -> Result<(VarStore, ResFlowNet)> {
+    seed_for(seed, FLOW);
+    let vs = VarStore::new(device);
+    let ed = encdec(cfg, cfg.flow.layers)?;
+    let rc = ResFlowNetConfig {
+        encoder: ed.encoder,
+        decoder: ed.decoder,
+    };
+    let net = ResFlowNet::new(&vs.root(), &rc)?;
+    init.push((
+        FLOW.to_string(),
+        "random initialisation (12-channel stem: no torchvision file applies), zero residual heads"
+            .to_string(),
+    ));
+    Ok((vs, net))
 }
