@@ -36,7 +36,7 @@ use super::extras::{disparity_diagnostics, multitask_terms, pose_diagnostics, ya
 use super::half::{HalfLoss, HalfOutput, HalfScale, half_cycle};
 use super::levels::{self, Level};
 use super::model::{DepthOutput, Networks};
-use super::recipe::{BatchNormMode, SmoothnessForm, Target};
+use super::recipe::{BatchNormMode, CycleGradient, SmoothnessForm, Target};
 use crate::eval::refine::{RefineOptions, refine_motions};
 
 /// A training batch: snippets `frames` (B, L, 3, H, W) RGB in [0, 1] and intrinsics `k` (B, 3, 3)
@@ -516,9 +516,19 @@ fn backward_half(
     let p_f = pairs_of(p_pairs, arr.pair(cur), n);
     Ok(Backward {
         half,
-        cycle: pose_cycle_loss(&p_f, &p_b)?,
+        cycle: cycle_term(&p_f, &p_b, x.cycle_gradient)?,
         target0,
     })
+}
+
+/// Eq. 10 `L_cyc = || p_f - p_b ||`, with `p_f` detached when only the backward pass learns from
+/// it ([`CycleGradient::Backward`]).
+pub(crate) fn cycle_term(p_f: &Tensor, p_b: &Tensor, mode: CycleGradient) -> Result<Tensor> {
+    let p_f = match mode {
+        CycleGradient::Both => p_f.shallow_clone(),
+        CycleGradient::Backward => p_f.detach(),
+    };
+    Ok(pose_cycle_loss(&p_f, p_b)?)
 }
 
 /// A backward-half mask (N, 1, h_s, w_s) at its loss size (the input's with full-resolution scales).

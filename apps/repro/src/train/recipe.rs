@@ -65,6 +65,19 @@ pub enum SmoothnessForm {
     SecondOrder,
 }
 
+/// Which pose pass Eq. 10's `L_cyc = || p_f - p_b ||` trains.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CycleGradient {
+    /// Both: the gradient reaches `p_f` (the forward pose, the one evaluated) and `p_b`.
+    #[default]
+    Both,
+    /// `p_f` is held fixed (detached) in L_cyc, so the cycle teaches the backward pass on the
+    /// synthesised pair to agree with the forward pose, and never pulls the forward pose towards
+    /// the estimate from `Î_pre` (docs/METHOD.md item 18).
+    Backward,
+}
+
 /// `[recipe]`: the convergence pieces under the paper's method.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -201,6 +214,10 @@ pub struct ExperimentalConfig {
     /// Restrict the image losses to the warp's valid pixels (`false` in every config: a masked mean
     /// has a degenerate minimum at the lower depth bound, docs/METHOD.md item 8).
     pub valid_mask: bool,
+    /// Which pose pass L_cyc trains ([`CycleGradient`]; `both` in every config: `backward` did not
+    /// recover the pose the backward half costs, docs/METHOD.md item 18).
+    #[serde(default)]
+    pub cycle_gradient: CycleGradient,
 }
 
 impl Default for ExperimentalConfig {
@@ -209,6 +226,7 @@ impl Default for ExperimentalConfig {
             detach_backward_input: true,
             backward_depth_grad: false,
             valid_mask: false,
+            cycle_gradient: CycleGradient::Both,
         }
     }
 }

@@ -831,3 +831,33 @@ fn geonet_second_stage_trains_only_the_flow_net_and_resumes_across_the_boundary(
     let got = r2.train_step(&batches[1]).unwrap().0.values;
     assert!((got["f_total"] - first["f_total"]).abs() <= 1e-6 * first["f_total"].abs());
 }
+
+#[test]
+fn cycle_gradient_backward_holds_the_forward_pose_fixed() {
+    use super::cycle::cycle_term;
+    use super::recipe::CycleGradient;
+    let opts = (tch::Kind::Float, Device::Cpu);
+    for mode in [CycleGradient::Both, CycleGradient::Backward] {
+        let p_f = Tensor::from_slice(&[0.01f32, 0.0, 0.0, 0.0, 0.0, -0.5])
+            .view([1, 6])
+            .set_requires_grad(true);
+        let p_b = Tensor::zeros([1, 6], opts).set_requires_grad(true);
+        let l = cycle_term(&p_f, &p_b, mode).unwrap();
+        // || p_f - p_b || of the example: sqrt(0.01^2 + 0.5^2), the same value in both modes.
+        let want = (0.01f64 * 0.01 + 0.25).sqrt();
+        assert!((l.double_value(&[]) - want).abs() < 1e-6, "{mode:?}");
+        l.backward();
+        let gb = p_b.grad().abs().sum(tch::Kind::Float).double_value(&[]);
+        assert!(gb > 0.9, "{mode:?}: p_b gets L_cyc's gradient, |g| = {gb}");
+        let gf = p_f.grad();
+        let gf = if gf.defined() {
+            gf.abs().sum(tch::Kind::Float).double_value(&[])
+        } else {
+            0.0
+        };
+        match mode {
+            CycleGradient::Both => assert!(gf > 0.9, "p_f gets the gradient too, |g| = {gf}"),
+            CycleGradient::Backward => assert_eq!(gf, 0.0, "p_f is held fixed"),
+        }
+    }
+}
