@@ -629,16 +629,18 @@ fn build_report(
     }
     md.push('\n');
     if let Some(c) = &cfg0 {
+        let pose = if c.method.pose_lstm {
+            format!(
+                "ResNet-{} + BiLSTM {}x{}",
+                c.model.pose_layers, c.model.lstm_layers, c.model.lstm_hidden
+            )
+        } else {
+            format!("ResNet-{} pose CNN (no LSTM)", c.model.pose_layers)
+        };
         let _ = writeln!(
             md,
-            "Nets: depth ResNet-{} (width {}), pose ResNet-{} + BiLSTM {}x{}, discriminator width {}; Adam lr {}.\n",
-            c.model.depth_layers,
-            c.model.encoder_width,
-            c.model.pose_layers,
-            c.model.lstm_layers,
-            c.model.lstm_hidden,
-            c.model.disc_width,
-            c.optim.lr
+            "Nets of the first run: depth ResNet-{} (width {}), pose {pose}, discriminator width {}; Adam lr {}.\n",
+            c.model.depth_layers, c.model.encoder_width, c.model.disc_width, c.optim.lr
         );
     }
     let tables = std::fs::read_to_string(out.join("tables.md")).unwrap_or_default();

@@ -717,7 +717,12 @@ mod tests {
                 && m("complete").robust_losses
                 && m("complete").multitask_depth
         );
-        assert_eq!(m("demo"), m("complete"));
+        // The demo is the complete method with a pose CNN in place of the BiLSTM (docs/METHOD.md
+        // item 19: better pose and depth over three demo seeds).
+        let mut demo_method = m("demo");
+        assert!(!demo_method.pose_lstm && m("complete").pose_lstm);
+        demo_method.pose_lstm = true;
+        assert_eq!(demo_method, m("complete"));
         assert_eq!(m("synthetic-cpu"), m("complete"));
         // The CPU preset of `make reproduce-synthetic` is the demo at 128x416 on data/synth.
         let get = |n: &str| &seen.iter().find(|(k, _)| *k == n).unwrap().1;

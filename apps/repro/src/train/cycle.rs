@@ -7,7 +7,8 @@
 //! - forward half: `D_pre = Depth(I_pre)`, `p_f = Pose(I_pre, I_cur)` (pair i of the BiLSTM over
 //!   the snippet), `Î_pre = warp(I_cur, D_pre, T(p_f), K)`;
 //! - backward half: `D_cur = Depth(I_cur)`, `p_b = Pose(Î_pre, I_cur)` (the pose net on the
-//!   two-frame snippet [Î_pre, I_cur]), `Î_cur = warp(Î_pre, D_cur, T(p_b)^-1, K)`;
+//!   two-frame snippet [Î_pre, I_cur], or on the snippet with Î_pre in place of I_pre, `[recipe]
+//!   backward_pose_input`), `Î_cur = warp(Î_pre, D_cur, T(p_b)^-1, K)`;
 //! - `L_cyc = || p_f - p_b ||` (Eq. 10), LSGAN with one shared discriminator (Eq. 7-9).
 //!
 //! With `target = "centre"` (monodepth2) the forward half reconstructs the centre frame c from both
@@ -36,7 +37,7 @@ use super::extras::{disparity_diagnostics, multitask_terms, pose_diagnostics, ya
 use super::half::{HalfLoss, HalfOutput, HalfScale, half_cycle};
 use super::levels::{self, Level};
 use super::model::{DepthOutput, Networks};
-use super::recipe::{BatchNormMode, CycleGradient, SmoothnessForm, Target};
+use super::recipe::{BackwardPoseInput, BatchNormMode, CycleGradient, SmoothnessForm, Target};
 use crate::eval::refine::{RefineOptions, refine_motions};
 
 /// A training batch: snippets `frames` (B, L, 3, H, W) RGB in [0, 1] and intrinsics `k` (B, 3, 3)
@@ -456,12 +457,11 @@ struct Backward {
 fn backward_half(
     cfg: &TrainConfig,
     nets: &Networks,
-    arr: &Arrangement,
-    levels: &[Level],
-    fwd: &HalfOutput,
-    p_pairs: &Tensor,
+    f: &ForwardPass,
     diagnostics: &mut BTreeMap<String, f64>,
 ) -> Result<Backward> {
+    let (arr, levels, fwd) = (&f.arr, &f.levels, &f.half);
+    let snippet = f.flat.view([f.b, f.l, 3, f.h, f.w]);
     let x = &cfg.experimental;
     let (cur, n) = (arr.sources[arr.synth].0, arr.count);
     // Î_pre enters the backward half as data (detached) unless configured otherwise.
@@ -477,14 +477,7 @@ fn backward_half(
         })
         .collect();
     let target0 = levels[0].frames(cur, n);
-    let pairs = Tensor::stack(&[&input[0], &target0], 1); // (N, 2, 3, H, W)
-    let train_bn = cfg.recipe.backward_pose_bn == BatchNormMode::Train;
-    let pose_b = nets
-        .generator
-        .pose
-        .forward_t(&pairs, train_bn)
-        .context("pose network (backward half)")?;
-    let p_b = pose_b.poses.reshape([-1, 6]);
+    let (p_b, pose_masks) = backward_pose(cfg, nets, arr, &snippet, &input[0], &target0)?;
     pose_diagnostics("bwd", &p_b, diagnostics);
     let t_b_inv = se3::invert(&se3::pose_vec_to_matrix(&p_b)?)?;
     let scales = levels
@@ -494,8 +487,7 @@ fn backward_half(
         .map(|(s, (lv, src))| {
             let depth = lv.depth(cur, n, &cfg.recipe)?;
             let (h, w) = (src.size()[2], src.size()[3]);
-            let mask = pose_b
-                .masks
+            let mask = pose_masks
                 .get(s)
                 .map(|m| at_size(m, cfg, h, w).map(|m| m.reshape([-1, 1, h, w])))
                 .transpose()?;
@@ -513,12 +505,73 @@ fn backward_half(
         })
         .collect::<Result<Vec<_>>>()?;
     let half = half_cycle(&half_loss(cfg, SourceReduction::Mean), &[t_b_inv], &scales)?;
-    let p_f = pairs_of(p_pairs, arr.pair(cur), n);
+    let p_f = pairs_of(&f.pose_f.poses, arr.pair(cur), n);
     Ok(Backward {
         half,
         cycle: cycle_term(&p_f, &p_b, x.cycle_gradient)?,
         target0,
     })
+}
+
+/// The backward pose pass: `p_b` (N, 6) of each pair `(Î_pre, I_cur)` and its explainability
+/// masks `[scale]` (N, 1, h_s, w_s). `snippet` is the batch (B, L, 3, H, W), `synth` the
+/// forward half's reconstructions `Î_pre` (N = B count, 3, H, W) of the frames `first..first + count`
+/// and `cur` their source frames. With [`BackwardPoseInput::Pair`] the pose net runs on the
+/// two-frame snippets `[Î_pre, I_cur]`; with [`BackwardPoseInput::Snippet`] on the training
+/// snippet with frame `first + k` replaced by its `Î_pre`, and `p_b` is that snippet's pair
+/// `first + k` (the pair `(Î_pre, I_cur)`).
+fn backward_pose(
+    cfg: &TrainConfig,
+    nets: &Networks,
+    arr: &Arrangement,
+    snippet: &Tensor,
+    synth: &Tensor,
+    cur: &Tensor,
+) -> Result<(Tensor, Vec<Tensor>)> {
+    let train_bn = cfg.recipe.backward_pose_bn == BatchNormMode::Train;
+    let pose = &nets.generator.pose;
+    if cfg.recipe.backward_pose_input == BackwardPoseInput::Pair {
+        let pairs = Tensor::stack(&[synth, cur], 1); // (N, 2, 3, H, W)
+        let out = pose
+            .forward_t(&pairs, train_bn)
+            .context("pose network (backward half)")?;
+        return Ok((out.poses.reshape([-1, 6]), out.masks));
+    }
+    let s = snippet.size();
+    let (b, l) = (s[0], s[1]);
+    let (first, count) = (arr.first, arr.count);
+    let synth = synth.view([b, count, 3, s[3], s[4]]);
+    let snippets: Vec<Tensor> = (0..count)
+        .map(|k| {
+            let r = first + k;
+            Tensor::cat(
+                &[
+                    snippet.narrow(1, 0, r),
+                    synth.narrow(1, k, 1),
+                    snippet.narrow(1, r + 1, l - r - 1),
+                ],
+                1,
+            )
+        })
+        .collect();
+    // (B, count, L, 3, H, W) -> (B count, L, 3, H, W): the order of `synth` and `p_f`.
+    let snippets = Tensor::stack(&snippets, 1).reshape([b * count, l, 3, s[3], s[4]]);
+    let out = pose
+        .forward_t(&snippets, train_bn)
+        .context("pose network (backward half, snippet)")?;
+    // Pair first + k of the k-th snippet of each batch element.
+    let own_pair = |t: &Tensor| -> Tensor {
+        let ts = t.size();
+        let t = t.view([b, count, l - 1, -1]);
+        let picked: Vec<Tensor> = (0..count)
+            .map(|k| t.select(1, k).select(1, first + k))
+            .collect();
+        let mut shape = vec![b * count];
+        shape.extend_from_slice(&ts[2..]);
+        Tensor::stack(&picked, 1).reshape(shape)
+    };
+    let masks = out.masks.iter().map(|m| own_pair(m).unsqueeze(1)).collect();
+    Ok((own_pair(&out.poses), masks))
 }
 
 /// Eq. 10 `L_cyc = || p_f - p_b ||`, with `p_f` detached when only the backward pass learns from
@@ -722,15 +775,7 @@ fn add_backward_half(
 ) -> Result<Tensor> {
     calls.backward_pose += 1;
     calls.backward_warp += f.levels.len();
-    let bwd = backward_half(
-        cfg,
-        nets,
-        &f.arr,
-        &f.levels,
-        &f.half,
-        &f.pose_f.poses,
-        &mut out.diagnostics,
-    )?;
+    let bwd = backward_half(cfg, nets, f, &mut out.diagnostics)?;
     out.diagnostics.insert(
         "photometric_bwd".to_string(),
         bwd.half.photometric.double_value(&[]),

@@ -65,6 +65,21 @@ pub enum SmoothnessForm {
     SecondOrder,
 }
 
+/// What the backward half's pose pass `p_b = Pose(Î_pre, I_cur)` sees.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BackwardPoseInput {
+    /// The two-frame snippet `[Î_pre, I_cur]`: the BiLSTM runs over one step, with no previous
+    /// pair, unlike the forward pass over the whole snippet.
+    #[default]
+    Pair,
+    /// The training snippet with `I_pre` replaced by `Î_pre`: the BiLSTM runs over as many steps
+    /// as in the forward pass, and `p_b` is the output of the pair `(Î_pre, I_cur)` (the same
+    /// computation as `pair` for a pose CNN, `[method] pose_lstm = false`, but for the other pairs'
+    /// batch norm statistics in training mode).
+    Snippet,
+}
+
 /// Which pose pass Eq. 10's `L_cyc = || p_f - p_b ||` trains.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -97,6 +112,9 @@ pub struct RecipeConfig {
     pub mean_depth: f64,
     /// Batch norm of the backward half's pose pass ([`BatchNormMode`]).
     pub backward_pose_bn: BatchNormMode,
+    /// What the backward half's pose pass sees ([`BackwardPoseInput`]).
+    #[serde(default)]
+    pub backward_pose_input: BackwardPoseInput,
     /// The smoothness term's form ([`SmoothnessForm`]).
     pub smoothness_form: SmoothnessForm,
     /// The pose every pair starts from, `[wx, wy, wz, tx, ty, tz]`: the pose net's last layer starts
@@ -122,6 +140,7 @@ impl Default for RecipeConfig {
             depth_unit: DepthUnit::Image,
             mean_depth: 0.1,
             backward_pose_bn: BatchNormMode::Train,
+            backward_pose_input: BackwardPoseInput::Pair,
             smoothness_form: SmoothnessForm::EdgeAware,
             initial_pose: Vec::new(),
             rotation_warmup: Vec::new(),

@@ -861,3 +861,56 @@ fn cycle_gradient_backward_holds_the_forward_pose_fixed() {
         }
     }
 }
+
+/// With a pose CNN (no BiLSTM) and the backward pass's batch norm in eval mode, each pair's pose
+/// depends on that pair alone, so `backward_pose_input = "snippet"` must give the backward half
+/// exactly the poses, masks and losses of `"pair"`: a check of which pair of which snippet it
+/// reads, for the centre target (one synthesised frame) and the pair target (one per pair). With
+/// the BiLSTM the two inputs differ. The second step is compared: at the first, the pose net's
+/// zero-weight last layer gives every pair the initial pose whatever it sees.
+#[test]
+fn backward_pose_snippet_equals_pair_for_a_pose_cnn() {
+    use super::recipe::{BackwardPoseInput, BatchNormMode, Target};
+    let _g = rng_lock();
+    let dir = tempfile::tempdir().unwrap();
+    let root = world(dir.path());
+    let run = |lstm: bool, target: Target, input: BackwardPoseInput| {
+        let mut cfg = tiny("complete");
+        cfg.method.pose_lstm = lstm;
+        cfg.recipe.backward_pose_bn = BatchNormMode::Eval;
+        cfg.recipe.target = target;
+        cfg.recipe.backward_pose_input = input;
+        cfg.validate().unwrap();
+        let mut t = Trainer::new(&cfg, Device::Cpu, None).unwrap();
+        t.train_step(&world_batch(&root, &cfg, 0)).unwrap();
+        t.train_step(&world_batch(&root, &cfg, 1)).unwrap().0.values
+    };
+    let keys = [
+        "photometric_bwd",
+        "pose_trans_bwd",
+        "pose_rot_bwd",
+        "cycle",
+        "mask_reg",
+    ];
+    for target in [Target::Centre, Target::Pair] {
+        let pair = run(false, target, BackwardPoseInput::Pair);
+        let snippet = run(false, target, BackwardPoseInput::Snippet);
+        for k in keys {
+            let (a, b) = (pair[k], snippet[k]);
+            assert!(a.is_finite() && a > 0.0, "{target:?} {k} = {a}");
+            assert!(
+                (a - b).abs() <= 1e-5 * a.abs(),
+                "{target:?} {k}: pair {a} vs snippet {b}"
+            );
+        }
+    }
+    let pair = run(true, Target::Centre, BackwardPoseInput::Pair);
+    let snippet = run(true, Target::Centre, BackwardPoseInput::Snippet);
+    let k = "pose_rot_bwd";
+    assert!(
+        (pair[k] - snippet[k]).abs() > 1e-6 * pair[k].abs(),
+        "the BiLSTM over the snippet changed nothing: {} vs {}",
+        pair[k],
+        snippet[k]
+    );
+}
