@@ -724,7 +724,8 @@ mod tests {
         demo_method.pose_lstm = true;
         assert_eq!(demo_method, m("complete"));
         assert_eq!(m("synthetic-cpu"), m("complete"));
-        // The CPU preset of `make reproduce-synthetic` is the demo at 128x416 on data/synth.
+        // The CPU preset of `make reproduce-synthetic` is the demo at 128x416 on data/synth, with
+        // the paper's BiLSTM (the demo's pose CNN was not measured at that size).
         let get = |n: &str| &seen.iter().find(|(k, _)| *k == n).unwrap().1;
         let (demo, cpu) = (get("demo"), get("synthetic-cpu"));
         assert_eq!((cpu.data.height, cpu.data.width), (128, 416));
