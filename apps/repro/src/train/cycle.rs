@@ -461,7 +461,6 @@ fn backward_half(
     diagnostics: &mut BTreeMap<String, f64>,
 ) -> Result<Backward> {
     let (arr, levels, fwd) = (&f.arr, &f.levels, &f.half);
-    let snippet = f.flat.view([f.b, f.l, 3, f.h, f.w]);
     let x = &cfg.experimental;
     let (cur, n) = (arr.sources[arr.synth].0, arr.count);
     // Î_pre enters the backward half as data (detached) unless configured otherwise.
@@ -477,7 +476,7 @@ fn backward_half(
         })
         .collect();
     let target0 = levels[0].frames(cur, n);
-    let (p_b, pose_masks) = backward_pose(cfg, nets, arr, &snippet, &input[0], &target0)?;
+    let (p_b, pose_masks) = backward_pose(cfg, nets, f, &input[0], &target0)?;
     pose_diagnostics("bwd", &p_b, diagnostics);
     let t_b_inv = se3::invert(&se3::pose_vec_to_matrix(&p_b)?)?;
     let scales = levels
@@ -514,17 +513,16 @@ fn backward_half(
 }
 
 /// The backward pose pass: `p_b` (N, 6) of each pair `(Î_pre, I_cur)` and its explainability
-/// masks `[scale]` (N, 1, h_s, w_s). `snippet` is the batch (B, L, 3, H, W), `synth` the
-/// forward half's reconstructions `Î_pre` (N = B count, 3, H, W) of the frames `first..first + count`
-/// and `cur` their source frames. With [`BackwardPoseInput::Pair`] the pose net runs on the
-/// two-frame snippets `[Î_pre, I_cur]`; with [`BackwardPoseInput::Snippet`] on the training
-/// snippet with frame `first + k` replaced by its `Î_pre`, and `p_b` is that snippet's pair
-/// `first + k` (the pair `(Î_pre, I_cur)`).
+/// masks `[scale]` (N, 1, h_s, w_s). `synth` is the forward half's reconstructions `Î_pre`
+/// (N = B count, 3, H, W) of the frames `first..first + count` of `f`'s arrangement, `cur` their
+/// source frames. With [`BackwardPoseInput::Pair`] the pose net runs on the two-frame snippets
+/// `[Î_pre, I_cur]`; with [`BackwardPoseInput::Snippet`] on the batch's snippets (B, L, 3, H, W)
+/// with frame `first + k` replaced by its `Î_pre`, and `p_b` is that snippet's pair `first + k`
+/// (the pair `(Î_pre, I_cur)`).
 fn backward_pose(
     cfg: &TrainConfig,
     nets: &Networks,
-    arr: &Arrangement,
-    snippet: &Tensor,
+    f: &ForwardPass,
     synth: &Tensor,
     cur: &Tensor,
 ) -> Result<(Tensor, Vec<Tensor>)> {
@@ -537,10 +535,10 @@ fn backward_pose(
             .context("pose network (backward half)")?;
         return Ok((out.poses.reshape([-1, 6]), out.masks));
     }
-    let s = snippet.size();
-    let (b, l) = (s[0], s[1]);
-    let (first, count) = (arr.first, arr.count);
-    let synth = synth.view([b, count, 3, s[3], s[4]]);
+    let (b, l, h, w) = (f.b, f.l, f.h, f.w);
+    let snippet = f.flat.view([b, l, 3, h, w]);
+    let (first, count) = (f.arr.first, f.arr.count);
+    let synth = synth.view([b, count, 3, h, w]);
     let snippets: Vec<Tensor> = (0..count)
         .map(|k| {
             let r = first + k;
@@ -555,7 +553,7 @@ fn backward_pose(
         })
         .collect();
     // (B, count, L, 3, H, W) -> (B count, L, 3, H, W): the order of `synth` and `p_f`.
-    let snippets = Tensor::stack(&snippets, 1).reshape([b * count, l, 3, s[3], s[4]]);
+    let snippets = Tensor::stack(&snippets, 1).reshape([b * count, l, 3, h, w]);
     let out = pose
         .forward_t(&snippets, train_bn)
         .context("pose network (backward half, snippet)")?;
