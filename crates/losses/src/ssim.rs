@@ -123,18 +123,9 @@ impl SsimLoss {
 
     pub(crate) fn map_unchecked(&self, x: &Tensor, y: &Tensor) -> Tensor {
         let pad = SSIM_WINDOW / 2;
-        let pool = |t: &Tensor| {
-            t.avg_pool2d(
-                [SSIM_WINDOW, SSIM_WINDOW],
-                [1, 1],
-                [0, 0],
-                false,
-                true,
-                None::<i64>,
-            )
-        };
-        let xp = x.reflection_pad2d([pad, pad, pad, pad]);
-        let yp = y.reflection_pad2d([pad, pad, pad, pad]);
+        let pool = box_mean_valid;
+        let xp = reflection_pad(x, pad);
+        let yp = reflection_pad(y, pad);
         let mu_x = pool(&xp);
         let mu_y = pool(&yp);
         let mu_xx = &mu_x * &mu_x;
@@ -147,4 +138,32 @@ impl SsimLoss {
         let den = (mu_xx + mu_yy + self.c1) * (sigma_x + sigma_y + self.c2);
         num / den
     }
+}
+
+/// The mean over every `SSIM_WINDOW x SSIM_WINDOW` window lying inside `t` (N, C, H, W):
+/// `(N, C, H - k + 1, W - k + 1)`, `out[i, j] = (1 / k^2) sum_{a, b < k} t[i + a, j + b]`. The same
+/// values as `avg_pool2d` with stride 1 and no padding, summed separably (rows, then columns) from
+/// shifted views: elementwise adds that libtorch vectorises, where its CPU `avg_pool2d` kernel is
+/// scalar and took about a fifth of a demo training step (docs/RESULTS.md section I).
+fn box_mean_valid(t: &Tensor) -> Tensor {
+    let k = SSIM_WINDOW;
+    let shifted_sum = |t: &Tensor, dim: i64| {
+        let n = t.size()[dim as usize] - k + 1;
+        (1..k).fold(t.narrow(dim, 0, n), |acc, i| acc + t.narrow(dim, i, n))
+    };
+    shifted_sum(&shifted_sum(t, 2), 3) * (1.0 / (k * k) as f64)
+}
+
+/// `reflection_pad2d([p; 4])` of `t` (N, C, H, W), `p < H, W`, built from shifted views and `cat`:
+/// the same values, with a backward of slice copies that libtorch vectorises (its CPU
+/// `reflection_pad2d` backward is scalar).
+fn reflection_pad(t: &Tensor, p: i64) -> Tensor {
+    let along = |t: &Tensor, dim: i64| {
+        let n = t.size()[dim as usize];
+        let before: Vec<Tensor> = (0..p).map(|i| t.narrow(dim, p - i, 1)).collect();
+        let after: Vec<Tensor> = (0..p).map(|i| t.narrow(dim, n - 2 - i, 1)).collect();
+        let parts: Vec<&Tensor> = before.iter().chain([t]).chain(after.iter()).collect();
+        Tensor::cat(&parts, dim)
+    };
+    along(&along(t, 2), 3)
 }

@@ -563,7 +563,7 @@ impl TrainConfig {
         const UNIT_CLOSED: Range = (|v| (0.0..=1.0).contains(&v), "in [0, 1]");
         const UNIT_LEFT_OPEN: Range = (|v| v > 0.0 && v <= 1.0, "in (0, 1]");
         let f = &self.flow;
-        let checks: [(&str, f64, Range); 34] = [
+        let checks: [(&str, f64, Range); 35] = [
             ("optim.lr", o.lr, POSITIVE),
             ("optim.disc_lr", o.disc_lr, POSITIVE),
             ("optim.beta1", o.beta1, UNIT_OPEN),
@@ -598,6 +598,11 @@ impl TrainConfig {
             ("flow.consistency", f.consistency, NON_NEGATIVE),
             ("flow.consistency_alpha", f.consistency_alpha, NON_NEGATIVE),
             ("flow.consistency_beta", f.consistency_beta, NON_NEGATIVE),
+            (
+                "experimental.backward_pose_grad",
+                self.experimental.backward_pose_grad,
+                UNIT_CLOSED,
+            ),
         ];
         for (key, v, (inside, range)) in checks {
             if !inside(v) {

@@ -478,7 +478,11 @@ fn backward_half(
     let target0 = levels[0].frames(cur, n);
     let (p_b, pose_masks) = backward_pose(cfg, nets, f, &input[0], &target0)?;
     pose_diagnostics("bwd", &p_b, diagnostics);
-    let t_b_inv = se3::invert(&se3::pose_vec_to_matrix(&p_b)?)?;
+    // The image losses' view of p_b and its masks: their gradient scaled by w (L_cyc gets all of it).
+    let w = x.backward_pose_grad;
+    let p_b_warp = gradient_share(&p_b, w);
+    let pose_masks: Vec<Tensor> = pose_masks.iter().map(|m| gradient_share(m, w)).collect();
+    let t_b_inv = se3::invert(&se3::pose_vec_to_matrix(&p_b_warp)?)?;
     let scales = levels
         .iter()
         .zip(&input)
@@ -510,6 +514,16 @@ fn backward_half(
         cycle: cycle_term(&p_f, &p_b, x.cycle_gradient)?,
         target0,
     })
+}
+
+/// `sg(t) + w (t - sg(t))`: exactly the value of `t`, with `w` times its gradient (`sg` = stop-gradient).
+pub(crate) fn gradient_share(t: &Tensor, w: f64) -> Tensor {
+    if w == 1.0 {
+        t.shallow_clone()
+    } else {
+        let fixed = t.detach();
+        (t - &fixed) * w + fixed
+    }
 }
 
 /// The backward pose pass: `p_b` (N, 6) of each pair `(Î_pre, I_cur)` and its explainability

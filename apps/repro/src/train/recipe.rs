@@ -220,7 +220,7 @@ impl RecipeConfig {
 
 /// `[experimental]`: switches kept to reproduce earlier measurements; one value in every shipped
 /// config. Not a recipe: see docs/METHOD.md items 5 and 8 for what the other values did.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ExperimentalConfig {
     /// Stop the gradient of the backward half at its input `Î_pre` (`true` in every config): with
@@ -237,6 +237,16 @@ pub struct ExperimentalConfig {
     /// recover the pose the backward half costs, docs/METHOD.md item 18).
     #[serde(default)]
     pub cycle_gradient: CycleGradient,
+    /// The share `w` of the backward half's image-loss gradient that reaches the pose net through `p_b`
+    /// and its masks: they see `sg(p_b) + w (p_b - sg(p_b))`, the same value with the gradient scaled by `w`
+    /// (`1` in every config, the paper's reading; `0`: the backward half reaches the pose net through
+    /// L_cyc alone). In [0, 1]; docs/METHOD.md item 20.
+    #[serde(default = "one")]
+    pub backward_pose_grad: f64,
+}
+
+fn one() -> f64 {
+    1.0
 }
 
 impl Default for ExperimentalConfig {
@@ -246,6 +256,7 @@ impl Default for ExperimentalConfig {
             backward_depth_grad: false,
             valid_mask: false,
             cycle_gradient: CycleGradient::Both,
+            backward_pose_grad: 1.0,
         }
     }
 }

@@ -862,6 +862,28 @@ fn cycle_gradient_backward_holds_the_forward_pose_fixed() {
     }
 }
 
+#[test]
+fn gradient_share_keeps_the_value_and_scales_the_gradient() {
+    use super::cycle::gradient_share;
+    for w in [0.0, 0.3, 1.0] {
+        let t = Tensor::from_slice(&[0.5f32, -2.0, 3.0]).set_requires_grad(true);
+        let s = gradient_share(&t, w);
+        let value: Vec<f32> = Vec::try_from(&s.detach()).unwrap();
+        assert_eq!(value, vec![0.5, -2.0, 3.0], "w = {w}");
+        // d/dt sum(s^2) = 2 t w.
+        s.square().sum(tch::Kind::Float).backward();
+        let g: Vec<f32> = Vec::try_from(&t.grad()).unwrap();
+        for (gi, ti) in g.iter().zip([0.5f32, -2.0, 3.0]) {
+            let want = 2.0 * ti * w as f32;
+            assert!((gi - want).abs() < 1e-6, "w = {w}: {gi} vs {want}");
+        }
+    }
+    let mut cfg = tiny("complete");
+    cfg.experimental.backward_pose_grad = 1.5;
+    let err = format!("{:#}", cfg.validate().unwrap_err());
+    assert!(err.contains("experimental.backward_pose_grad"), "{err}");
+}
+
 /// With a pose CNN (no BiLSTM) and the backward pass's batch norm in eval mode, each pair's pose
 /// depends on that pair alone, so `backward_pose_input = "snippet"` must give the backward half
 /// exactly the poses, masks and losses of `"pair"`: a check of which pair of which snippet it

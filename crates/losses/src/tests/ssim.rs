@@ -169,3 +169,32 @@ fn fused_cpu_ssim_agrees_with_the_libtorch_composition() {
     let diff = max_abs_diff(&ssim_dissimilarity(&t, &u).unwrap(), &fused);
     assert!(diff < 5e-5, "{diff}");
 }
+
+/// The SSIM map of the textbook composition: reflection pad, then libtorch's `avg_pool2d` of each
+/// moment (what `ssim_map` computed before its separable box sum).
+fn ssim_map_by_avg_pool(x: &Tensor, y: &Tensor) -> Tensor {
+    let pool = |t: &Tensor| t.avg_pool2d([3, 3], [1, 1], [0, 0], false, true, None::<i64>);
+    let (xp, yp) = (
+        x.reflection_pad2d([1, 1, 1, 1]),
+        y.reflection_pad2d([1, 1, 1, 1]),
+    );
+    let (mx, my) = (pool(&xp), pool(&yp));
+    let sx = pool(&(&xp * &xp)) - &mx * &mx;
+    let sy = pool(&(&yp * &yp)) - &my * &my;
+    let sxy = pool(&(&xp * &yp)) - &mx * &my;
+    let num = (&mx * &my * 2.0 + SSIM_C1) * (sxy * 2.0 + SSIM_C2);
+    let den = (&mx * &mx + &my * &my + SSIM_C1) * (sx + sy + SSIM_C2);
+    num / den
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(24))]
+
+    #[test]
+    fn ssim_map_equals_the_avg_pool_composition(seed in 0u64..10_000, n in 1i64..3, c in 1i64..4, h in 2i64..12, w in 2i64..12) {
+        let x = pseudo(&[n, c, h, w], seed, Kind::Double);
+        let y = pseudo(&[n, c, h, w], seed + 5_000, Kind::Double);
+        let d = max_abs_diff(&ssim_map(&x, &y).unwrap(), &ssim_map_by_avg_pool(&x, &y));
+        prop_assert!(d < 1e-12, "{d:e}");
+    }
+}
