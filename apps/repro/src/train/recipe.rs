@@ -219,7 +219,7 @@ impl RecipeConfig {
 }
 
 /// `[experimental]`: switches kept to reproduce earlier measurements; one value in every shipped
-/// config. Not a recipe: see docs/METHOD.md items 5 and 8 for what the other values did.
+/// config. Not a recipe: see docs/METHOD.md items 5, 8, 18 and 20 for what the other values did.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ExperimentalConfig {
@@ -241,11 +241,11 @@ pub struct ExperimentalConfig {
     /// and its masks: they see `sg(p_b) + w (p_b - sg(p_b))`, the same value with the gradient scaled by `w`
     /// (`1` in every config, the paper's reading; `0`: the backward half reaches the pose net through
     /// L_cyc alone). In [0, 1]; docs/METHOD.md item 20.
-    #[serde(default = "one")]
+    #[serde(default = "default_backward_pose_grad")]
     pub backward_pose_grad: f64,
 }
 
-fn one() -> f64 {
+fn default_backward_pose_grad() -> f64 {
     1.0
 }
 
