@@ -8,9 +8,11 @@
 //! wherever the path crosses or revisits a street.
 //!
 //! [`GroundField`]: the ground as a continuous height field, bilinear over the scene's 4 m traversal
-//! grid. A vertex takes the road height of the nearest centreline point; far from the path (50 m to
-//! the margin) it fades to a constant `far_y`, the height of the plane beyond the grid, so the surface
-//! is continuous everywhere. Rays meet a cell's patch `Y = g(u, w) = h00 + b u + c w + e u w` in closed
+//! grid. A vertex takes the road height of the nearest camera line (a centreline segment moved back
+//! under the camera), the lowest of the passes that coincide there ([`RoadNet::height_near`]); the
+//! four vertices under every camera are then lowered to its road where another pass raised them. Far
+//! from the path (50 m to the margin) it fades to a constant `far_y`, the height of the plane beyond
+//! the grid, so the surface is continuous everywhere. Rays meet a cell's patch `Y = g(u, w) = h00 + b u + c w + e u w` in closed
 //! form (a quadratic in `t`), so a ground hit lies on the surface and its ray parameter is its depth.
 
 use super::geom::Vec3;
@@ -21,8 +23,11 @@ use super::scene::{CELL_SIZE, CORRIDOR_HALF_WIDTH, Hit, ROAD_HALF_WIDTH, Surface
 /// Segments within this distance of a hash cell are listed in it (m): beyond every clearance and the
 /// sidewalk's outer edge.
 pub const HASH_RADIUS: f32 = 10.0;
-/// Ground vertices within this distance of several passes of the path take the lowest road (m).
-const HEIGHT_RADIUS: f32 = 7.0;
+/// Camera lines of the path within this distance (m) of the nearest one all count for a ground
+/// vertex's height, which is then the lowest of their roads (passes that coincide, up to GT drift).
+const HEIGHT_BAND: f32 = 2.0;
+/// The ground under a camera may be this much above its road (m) before it is lowered.
+const CAMERA_CLEARANCE_TOL: f32 = 0.05;
 /// Side of a spatial-hash cell (m).
 const HASH_CELL: f32 = 4.0;
 /// Centreline simplification tolerance (m) and longest simplified segment (m).
@@ -70,6 +75,8 @@ pub struct RoadNet {
     /// Per segment its start and its vector `(ax, az, ex, ez, ex^2 + ez^2)`, as [`seg_project`]
     /// computes them.
     seg_geom: Vec<[f32; 5]>,
+    /// Every camera's ground point `(x, z, road Y)`: [`CAMERA_HEIGHT`] below it.
+    cams: Vec<[f32; 3]>,
 }
 
 /// Nearest point of the centreline: segment, parameter in [0, 1] and squared distance.
@@ -85,6 +92,10 @@ impl RoadNet {
     pub fn from_cameras(cams: &[(Vec3, Vec3, Vec3)]) -> Self {
         // (position, right, forward) -> centreline point (x, z, road Y).
         let mut raw: Vec<[f32; 3]> = Vec::with_capacity(cams.len() + 2);
+        let feet = cams
+            .iter()
+            .map(|&(p, _, _)| [p.x, p.z, p.y + CAMERA_HEIGHT])
+            .collect();
         let flat = |v: Vec3| {
             let n = (v.x * v.x + v.z * v.z).sqrt().max(1e-6);
             (v.x / n, v.z / n)
@@ -149,6 +160,7 @@ impl RoadNet {
             street_items: Vec::new(),
             street_cross: vec![false],
             seg_geom: Vec::new(),
+            cams: feet,
         };
         net.build_hash();
         net.build_street_lists();
@@ -303,6 +315,14 @@ impl RoadNet {
         self.arc.last().copied().unwrap_or(0.0)
     }
 
+    /// Whether segment `seg` lies wholly on the straight extension behind the first or ahead of the
+    /// last frame ([`EXTEND_BACK`], [`EXTEND_AHEAD`]).
+    fn is_extension(&self, seg: usize) -> bool {
+        const EPS: f32 = 1e-3;
+        self.arc[seg + 1] <= EXTEND_BACK + EPS
+            || self.arc[seg] >= self.length() - EXTEND_AHEAD - EPS
+    }
+
     /// Point `(x, z)`, unit direction `(dx, dz)` and road Y at arc length `s` (clamped to the line).
     pub fn at(&self, s: f32) -> ([f32; 2], [f32; 2], f32) {
         let n = self.pts.len();
@@ -359,25 +379,43 @@ impl RoadNet {
             .map_or(HASH_RADIUS, |n| n.d2.sqrt().min(HASH_RADIUS))
     }
 
-    /// Road Y near `(x, z)` when a centreline segment lies within [`HASH_RADIUS`]: the lowest road (the
-    /// largest Y, Y is down) of the segments within [`HEIGHT_RADIUS`] of the point, else the nearest
-    /// segment's. Where two passes of the path overlap at different heights (a loop whose GT drifts by
-    /// decimetres, a ramp beside a road) the ground is that of the lower one, so no camera is below it.
+    /// Road Y near `(x, z)` when a centreline segment lies within [`HASH_RADIUS`]. Each segment stands
+    /// for a piece of the camera's path, [`LANE_OFFSET`] to its right: the ground takes the road
+    /// height of the nearest such camera line, or the lowest road (the largest Y, Y is down) of it and
+    /// the other passes' lines (over [`CROSS_ARC`] of arc length away) within [`HEIGHT_BAND`] of the
+    /// nearest one's distance. So where two passes of the path run side
+    /// by side at different heights (a loop whose GT drifts by metres, a parallel street, a ramp) each
+    /// keeps its own road and the ground between them is a ramp, and where they coincide the lower
+    /// road wins (the upper camera then rides higher: a GT drift of metres cannot be undone here).
+    /// The straight extensions count only where no driven part of the path is listed.
+    /// [`GroundField::new`] then lowers the ground under every camera to its own road.
     pub fn height_near(&self, x: f32, z: f32) -> Option<f32> {
-        let mut nearest: Option<(f32, f32)> = None;
-        let mut lowest: Option<f32> = None;
-        for &seg in self.cell_items(x, z) {
-            let seg = seg as usize;
-            let (s, d2) = seg_project(self.pts[seg], self.pts[seg + 1], [x, z]);
-            let y = self.ys[seg] + s * (self.ys[seg + 1] - self.ys[seg]);
-            if nearest.is_none_or(|(d, _)| d2 < d) {
-                nearest = Some((d2, y));
-            }
-            if d2 <= HEIGHT_RADIUS * HEIGHT_RADIUS {
-                lowest = Some(lowest.map_or(y, |l: f32| l.max(y)));
-            }
-        }
-        lowest.or(nearest.map(|n| n.1))
+        let lines = || {
+            self.cell_items(x, z).iter().map(|&seg| {
+                let seg = seg as usize;
+                let [ax, az, ex, ez, l2] = self.seg_geom[seg];
+                // The camera line: the centreline segment moved LANE_OFFSET along its right,
+                // (ez, -ex) / |e|.
+                let k = LANE_OFFSET / l2.sqrt().max(1e-6);
+                let (s, d2) = seg_project_pre(ax + k * ez, az - k * ex, ex, ez, l2, x, z);
+                let y = self.ys[seg] + s * (self.ys[seg + 1] - self.ys[seg]);
+                let arc = self.arc[seg] + s * (self.arc[seg + 1] - self.arc[seg]);
+                (d2.sqrt(), y, self.is_extension(seg), arc)
+            })
+        };
+        // The straight extensions beyond the first and last frame are no drive: where a driven part
+        // of the path is listed too (a loop whose end runs on over its start), they do not count.
+        let driven = lines().any(|l| !l.2);
+        let lines = || lines().filter(move |l| !(driven && l.2));
+        let nearest = lines().reduce(|a, b| if b.0 < a.0 { b } else { a })?;
+        // Other passes only: the same pass's neighbouring segments (on a slope, lower ones) do not
+        // lower it.
+        Some(
+            lines()
+                .filter(|l| l.0 <= nearest.0 + HEIGHT_BAND && (l.3 - nearest.3).abs() > CROSS_ARC)
+                .map(|l| l.1)
+                .fold(nearest.1, f32::max),
+        )
     }
 
     /// Street coordinates of a ground point within the street corridor: `(along, lateral, crossing)`
@@ -637,6 +675,33 @@ impl GroundField {
                 let f = ((far - FADE_START) / (FADE_END - FADE_START)).clamp(0.0, 1.0);
                 let f = f * f * (3.0 - 2.0 * f);
                 vy[iz * vx + ix] = y + f * (far_y - y);
+            }
+        }
+        // Under every camera the ground is at most CAMERA_CLEARANCE_TOL above its road: where another
+        // pass of the path raised it, the four vertices of the camera's cell are lowered by the excess
+        // (bilinear weights sum to one, so the ground there falls by exactly that). Lowering only, so
+        // two rounds settle cameras that share vertices.
+        for _ in 0..2 {
+            for &[x, z, y] in &roads.cams {
+                let gx = (x - origin.0) / CELL_SIZE;
+                let gz = (z - origin.1) / CELL_SIZE;
+                let (ix, iz) = (gx.floor(), gz.floor());
+                if !(ix >= 0.0 && iz >= 0.0 && ix < nx as f32 && iz < nz as f32) {
+                    continue;
+                }
+                let (u, w) = (gx - ix, gz - iz);
+                let i = iz as usize * vx + ix as usize;
+                let c = [i, i + 1, i + vx, i + vx + 1];
+                let g = vy[c[0]] * (1.0 - u) * (1.0 - w)
+                    + vy[c[1]] * u * (1.0 - w)
+                    + vy[c[2]] * (1.0 - u) * w
+                    + vy[c[3]] * u * w;
+                let excess = (y - CAMERA_CLEARANCE_TOL) - g;
+                if excess > 0.0 {
+                    for v in c {
+                        vy[v] += excess;
+                    }
+                }
             }
         }
         let mut cell_min = vec![0.0; (nx * nz) as usize];

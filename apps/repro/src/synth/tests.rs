@@ -725,3 +725,51 @@ fn mean_odometry_snippet_ate_on_kitti_09_10() {
         );
     }
 }
+
+/// Every frame of all 11 sequences: the camera is never lower than [`CAMERA_HEIGHT`] (less the
+/// ground's 5 cm tolerance) above the ground under it, and rides within 0.35 m of it wherever no other
+/// pass of the GT (over 100 frames away) runs within 10 m of it (two and a half ground cells) on a road more than 0.3 m lower: there
+/// a static ground cannot carry both, and the upper camera rides higher (GT drift, e.g. 08's frames
+/// 75-240 over frames 1637-1808, metres lower). Before the ground took camera lines, ramps and the
+/// extensions into account, 09's frames 30-83 rode up to 8.8 m high over the straight road beyond
+/// its last frame.
+#[test]
+fn kitti_camera_rides_at_its_height_above_the_ground() {
+    let (mut frames, mut drift_frames) = (0, 0);
+    let mut off = 0usize;
+    for seq in 0..kitti::KITTI_SEQUENCES {
+        let n = kitti::FRAMES[seq];
+        let (scene, traj) = build_kitti_sequence(5, seq, n).unwrap();
+        let pos: Vec<Vec3> = (0..n).map(|k| traj.pose(k).pos).collect();
+        for (k, p) in pos.iter().enumerate() {
+            let h = scene.ground_height(p.x, p.z) - p.y;
+            assert!(
+                h >= CAMERA_HEIGHT - 0.051,
+                "{seq:02}/{k}: camera {h} m above the ground"
+            );
+            // The GT climbing steeper than 15 % over +-5 frames (08's first 65 frames rise 11 m over
+            // 16 m): a 4 m ground grid cannot follow it.
+            let (a, b) = (pos[k.saturating_sub(5)], pos[(k + 5).min(n - 1)]);
+            let steep = (a.y - b.y).abs() > 0.15 * (a.x - b.x).hypot(a.z - b.z).max(1.0);
+            let drift = steep
+                || pos.iter().enumerate().any(|(j, q)| {
+                    j.abs_diff(k) > 100 && (q.x - p.x).hypot(q.z - p.z) < 10.0 && q.y - p.y > 0.3
+                });
+            if drift {
+                drift_frames += 1;
+            } else {
+                assert!(
+                    (h - CAMERA_HEIGHT).abs() <= 0.35,
+                    "{seq:02}/{k}: camera {h} m above the ground, no lower pass within 10 m"
+                );
+                off += usize::from((h - CAMERA_HEIGHT).abs() > 0.2);
+            }
+            frames += 1;
+        }
+    }
+    assert_eq!(frames, 23_201);
+    eprintln!(
+        "{drift_frames} of {frames} frames over a lower pass or on a steep GT; {off} others off by > 0.2 m"
+    );
+    assert!(drift_frames < frames / 8 && off < frames / 500);
+}
