@@ -86,7 +86,7 @@ DEMO_DATA := data/demo-kitti
 DEMO_OUT := runs/demo
 
 demo: build
-	@test -f $(DEMO_DATA)/manifest.json || $(REPRO) synth --out $(DEMO_DATA) --trajectory kitti --frames 300 --size 64x192 --quiet
+	$(REPRO) synth --out $(DEMO_DATA) --trajectory kitti --frames 300 --size 64x192 --quiet
 	$(REPRO) ablation --configs configs --variants demo --data $(DEMO_DATA) --out $(DEMO_OUT) --device cpu --baselines --refine-pose 50 --quiet
 	@echo "demo report: $(DEMO_OUT)/report.md"
 
@@ -103,7 +103,7 @@ PAPER ?=
 SYNTH_BASE := $(if $(PAPER),,--base configs/synthetic-cpu.toml)
 
 reproduce-synthetic: build
-	@test -f $(SYNTH_DATA)/manifest.json || $(REPRO) synth --out $(SYNTH_DATA) --trajectory kitti --frames 300 --size 128x416
+	$(REPRO) synth --out $(SYNTH_DATA) --trajectory kitti --frames 300 --size 128x416
 	$(REPRO) ablation --configs configs $(SYNTH_BASE) --data $(SYNTH_DATA) --out $(SYNTH_OUT) --device $(DEVICE) --baselines --refine-pose 50 --resume --quiet $(if $(SYNTH_STEPS),--steps $(SYNTH_STEPS))
 	@echo "tables: $(SYNTH_OUT)/tables.md, report: $(SYNTH_OUT)/report.md"
 

@@ -79,7 +79,7 @@ done < "${LISTS}/benches.txt"
 
 echo "== training: complete method, 128x416, $STEPS steps on CUDA"
 DATA=${GPU_CHECK_DATA:-data/gpu-check}
-[[ -f "$DATA/manifest.json" ]] || "$REPRO" synth --out "$DATA" --sequences 11 --frames 40 --size 128x416 --quiet
+"$REPRO" synth --out "$DATA" --sequences 11 --frames 40 --size 128x416 --quiet
 mkdir -p "$(dirname "$OUT")"
 start=$(date +%s)
 "$REPRO" train --config configs/complete.toml --data "$DATA" --out "$OUT" --device cuda --steps "$STEPS" --quiet \

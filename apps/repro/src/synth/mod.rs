@@ -236,7 +236,16 @@ pub struct SynthConfig {
     pub right: bool,
     /// Illumination changes.
     pub illumination: Illumination,
+    /// Revision of the world generator ([`WORLD_REVISION`]): a folder rendered by another revision is
+    /// refused on resume (its settings lack it or differ), so an old world is never extended or used as
+    /// the current one.
+    pub revision: u32,
 }
+
+/// The world generator's revision, recorded in [`SETTINGS`] and the manifest. 2: the KITTI-driven
+/// world's ground follows each pass's camera line (docs/SYNTH.md, "Ground following the path's
+/// height"); worlds written before have no revision.
+pub const WORLD_REVISION: u32 = 2;
 
 impl SynthConfig {
     /// The settings of `repro synth` arguments, with every limit checked (nothing is written yet).
@@ -270,6 +279,7 @@ impl SynthConfig {
             } else {
                 a.illumination
             },
+            revision: WORLD_REVISION,
         };
         cfg.validate()?;
         Ok(cfg)
@@ -370,6 +380,7 @@ impl From<&WorldConfig> for SynthConfig {
             } else {
                 Illumination::None
             },
+            revision: WORLD_REVISION,
         }
     }
 }

@@ -278,6 +278,7 @@ fn kitti_cfg(sequences: Vec<usize>, frames: usize, size: &str) -> SynthConfig {
         seed: 1,
         right: false,
         illumination: Illumination::Kitti,
+        revision: WORLD_REVISION,
     }
 }
 
@@ -584,8 +585,19 @@ fn kitti_world_is_deterministic_and_refuses_a_resume_with_other_settings() {
         err.contains("illumination: \"kitti\" there, \"hard\" requested"),
         "{err}"
     );
+    // A folder an older generator wrote (settings without a revision) is refused too, naming it.
+    let old = tempfile::tempdir().unwrap();
+    let mut settings = serde_json::to_value(&cfg).unwrap();
+    settings.as_object_mut().unwrap().remove("revision");
+    std::fs::write(old.path().join(SETTINGS), settings.to_string()).unwrap();
+    let err = generate(&cfg, old.path(), false).unwrap_err().to_string();
+    assert!(
+        err.contains(&format!("revision: null there, {WORLD_REVISION} requested")),
+        "{err}"
+    );
     // Nothing was written by the refused runs.
     assert!(!b.path().join("poses").exists());
+    assert!(!old.path().join("poses").exists());
     generate(&cfg, b.path(), false).unwrap();
     assert!(!stale.exists(), "stale temporary file kept");
     for f in [
