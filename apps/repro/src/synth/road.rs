@@ -12,8 +12,9 @@
 //! under the camera), the lowest of the passes that coincide there ([`RoadNet::height_near`]); the
 //! four vertices under every camera are then lowered to its road where another pass raised them. Far
 //! from the path (50 m to the margin) it fades to a constant `far_y`, the height of the plane beyond
-//! the grid, so the surface is continuous everywhere. Rays meet a cell's patch `Y = g(u, w) = h00 + b u + c w + e u w` in closed
-//! form (a quadratic in `t`), so a ground hit lies on the surface and its ray parameter is its depth.
+//! the grid, so the surface is continuous everywhere. Rays meet a cell's patch
+//! `Y = g(u, w) = h00 + b u + c w + e u w` in closed form (a quadratic in `t`), so a ground hit lies
+//! on the surface and its ray parameter is its depth.
 
 use super::geom::Vec3;
 use super::noise::ifloor;
@@ -383,10 +384,12 @@ impl RoadNet {
     /// for a piece of the camera's path, [`LANE_OFFSET`] to its right: the ground takes the road
     /// height of the nearest such camera line, or the lowest road (the largest Y, Y is down) of it and
     /// the other passes' lines (over [`CROSS_ARC`] of arc length away) within [`HEIGHT_BAND`] of the
-    /// nearest one's distance. So where two passes of the path run side
-    /// by side at different heights (a loop whose GT drifts by metres, a parallel street, a ramp) each
-    /// keeps its own road and the ground between them is a ramp, and where they coincide the lower
-    /// road wins (the upper camera then rides higher: a GT drift of metres cannot be undone here).
+    /// nearest one's distance: `y = max(y_0, max {y_s : d_s <= d_0 + HEIGHT_BAND, |a_s - a_0| >
+    /// CROSS_ARC})` (Y is down; `d` distance to the camera line, `a` arc length, `0` the nearest). So
+    /// where two passes of the path run side by side at different heights (a loop whose GT drifts by
+    /// metres, a parallel street, a ramp) each keeps its own road and the ground between them is a
+    /// ramp, and where they coincide the lower road wins (the upper camera then rides higher: a GT
+    /// drift of metres cannot be undone here).
     /// The straight extensions count only where no driven part of the path is listed.
     /// [`GroundField::new`] then lowers the ground under every camera to its own road.
     pub fn height_near(&self, x: f32, z: f32) -> Option<f32> {
@@ -679,8 +682,9 @@ impl GroundField {
         }
         // Under every camera the ground is at most CAMERA_CLEARANCE_TOL above its road: where another
         // pass of the path raised it, the four vertices of the camera's cell are lowered by the excess
-        // (bilinear weights sum to one, so the ground there falls by exactly that). Lowering only, so
-        // two rounds settle cameras that share vertices.
+        // (bilinear weights sum to one, so the ground there falls by exactly that). Lowering never
+        // raises the ground anywhere, so a camera once settled stays settled; the second round only
+        // absorbs the first one's rounding.
         for _ in 0..2 {
             for &[x, z, y] in &roads.cams {
                 let gx = (x - origin.0) / CELL_SIZE;
