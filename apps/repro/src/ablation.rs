@@ -54,7 +54,7 @@ pub struct AblationArgs {
     pub every: usize,
     /// Also score each variant's poses with their rotations refined by N iterations of direct
     /// photometric alignment on its depth (`repro eval pose --refine`), as extra rows
-    /// "<variant> + rotation refinement" (0 = no such rows).
+    /// "`<variant> + rotation refinement`" (0 = no such rows).
     #[arg(long, default_value_t = 0)]
     pub refine_pose: usize,
     /// No progress bars.

@@ -37,7 +37,7 @@ enum Command {
     Dataset(data::DatasetArgs),
     /// Synthesise fog over a KITTI tree (or one image) with the Foggy Cityscapes pipeline.
     Fog(fog::FogArgs),
-    /// Train a variant of the cycled-GAN method from a config (configs/<variant>.toml).
+    /// Train a variant of the cycled-GAN method from a config (`configs/<variant>.toml`).
     Train(train::TrainArgs),
     /// Evaluate a trained run: depth metrics or pose (snippet ATE, trajectories).
     #[command(subcommand)]
