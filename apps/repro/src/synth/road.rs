@@ -393,8 +393,11 @@ impl RoadNet {
     /// The straight extensions count only where no driven part of the path is listed.
     /// [`GroundField::new`] then lowers the ground under every camera to its own road.
     pub fn height_near(&self, x: f32, z: f32) -> Option<f32> {
-        let lines = || {
-            self.cell_items(x, z).iter().map(|&seg| {
+        // (distance to the camera line, road Y there, on an extension, arc length there)
+        let lines: Vec<(f32, f32, bool, f32)> = self
+            .cell_items(x, z)
+            .iter()
+            .map(|&seg| {
                 let seg = seg as usize;
                 let [ax, az, ex, ez, l2] = self.seg_geom[seg];
                 // The camera line: the centreline segment moved LANE_OFFSET along its right,
@@ -405,16 +408,16 @@ impl RoadNet {
                 let arc = self.arc[seg] + s * (self.arc[seg + 1] - self.arc[seg]);
                 (d2.sqrt(), y, self.is_extension(seg), arc)
             })
-        };
+            .collect();
         // The straight extensions beyond the first and last frame are no drive: where a driven part
         // of the path is listed too (a loop whose end runs on over its start), they do not count.
-        let driven = lines().any(|l| !l.2);
-        let lines = || lines().filter(move |l| !(driven && l.2));
-        let nearest = lines().reduce(|a, b| if b.0 < a.0 { b } else { a })?;
+        let driven = lines.iter().any(|l| !l.2);
+        let counted = || lines.iter().filter(move |l| !(driven && l.2));
+        let nearest = counted().reduce(|a, b| if b.0 < a.0 { b } else { a })?;
         // Other passes only: the same pass's neighbouring segments (on a slope, lower ones) do not
         // lower it.
         Some(
-            lines()
+            counted()
                 .filter(|l| l.0 <= nearest.0 + HEIGHT_BAND && (l.3 - nearest.3).abs() > CROSS_ARC)
                 .map(|l| l.1)
                 .fold(nearest.1, f32::max),
@@ -649,6 +652,13 @@ pub struct GroundField {
     pub roads: RoadNet,
 }
 
+/// The bilinear patch `h00 + (h10 - h00) u + (h01 - h00) w + (h00 - h10 - h01 + h11) u w` of a cell's
+/// vertex heights at local coordinates `(u, w)`.
+#[inline]
+fn bilinear((h00, h10, h01, h11): (f32, f32, f32, f32), u: f32, w: f32) -> f32 {
+    h00 + (h10 - h00) * u + (h01 - h00) * w + (h00 - h10 - h01 + h11) * u * w
+}
+
 impl GroundField {
     /// The field around `roads` ([`FIELD_MARGIN`] beyond its bounding box).
     pub fn new(roads: RoadNet) -> Self {
@@ -680,77 +690,83 @@ impl GroundField {
                 vy[iz * vx + ix] = y + f * (far_y - y);
             }
         }
-        // Under every camera the ground is at most CAMERA_CLEARANCE_TOL above its road: where another
-        // pass of the path raised it, the four vertices of the camera's cell are lowered by the excess
-        // (bilinear weights sum to one, so the ground there falls by exactly that). Lowering never
-        // raises the ground anywhere, so a camera once settled stays settled; the second round only
-        // absorbs the first one's rounding.
-        for _ in 0..2 {
-            for &[x, z, y] in &roads.cams {
-                let gx = (x - origin.0) / CELL_SIZE;
-                let gz = (z - origin.1) / CELL_SIZE;
-                let (ix, iz) = (gx.floor(), gz.floor());
-                if !(ix >= 0.0 && iz >= 0.0 && ix < nx as f32 && iz < nz as f32) {
-                    continue;
-                }
-                let (u, w) = (gx - ix, gz - iz);
-                let i = iz as usize * vx + ix as usize;
-                let c = [i, i + 1, i + vx, i + vx + 1];
-                let g = vy[c[0]] * (1.0 - u) * (1.0 - w)
-                    + vy[c[1]] * u * (1.0 - w)
-                    + vy[c[2]] * (1.0 - u) * w
-                    + vy[c[3]] * u * w;
-                let excess = (y - CAMERA_CLEARANCE_TOL) - g;
-                if excess > 0.0 {
-                    for v in c {
-                        vy[v] += excess;
-                    }
-                }
-            }
-        }
-        let mut cell_min = vec![0.0; (nx * nz) as usize];
-        for iz in 0..nz as usize {
-            for ix in 0..nx as usize {
-                let v = |a: usize, b: usize| vy[(iz + b) * vx + ix + a];
-                cell_min[iz * nx as usize + ix] = v(0, 0).min(v(1, 0)).min(v(0, 1)).min(v(1, 1));
-            }
-        }
-        Self {
+        let mut field = Self {
             origin,
             nx,
             nz,
             vy,
-            cell_min,
+            cell_min: Vec::new(),
             far_y,
             ceiling: far_y - 40.0,
             roads,
+        };
+        field.lower_under_cameras();
+        let vy = &field.vy;
+        field.cell_min = (0..(nx * nz) as usize)
+            .map(|c| {
+                let (ix, iz) = (c % nx as usize, c / nx as usize);
+                let v = |a: usize, b: usize| vy[(iz + b) * vx + ix + a];
+                v(0, 0).min(v(1, 0)).min(v(0, 1)).min(v(1, 1))
+            })
+            .collect();
+        field
+    }
+
+    /// Under every camera the ground is at most [`CAMERA_CLEARANCE_TOL`] above its road: where another
+    /// pass of the path raised it, the four vertices of the camera's cell are lowered by the excess
+    /// (bilinear weights sum to one, so [`GroundField::height`] there falls by exactly that). Lowering
+    /// never raises the ground anywhere, so a camera once settled stays settled; the second round only
+    /// absorbs the first one's rounding.
+    fn lower_under_cameras(&mut self) {
+        for _ in 0..2 {
+            for k in 0..self.roads.cams.len() {
+                let [x, z, y] = self.roads.cams[k];
+                let Some((ix, iz, u, w)) = self.locate(x, z) else {
+                    continue;
+                };
+                let excess = (y - CAMERA_CLEARANCE_TOL) - bilinear(self.corners(ix, iz), u, w);
+                if excess > 0.0 {
+                    for v in self.corner_indices(ix, iz) {
+                        self.vy[v] += excess;
+                    }
+                }
+            }
         }
+    }
+
+    /// Indices in `vy` of the vertices `(h00, h10, h01, h11)` of cell `(ix, iz)`.
+    #[inline]
+    fn corner_indices(&self, ix: i32, iz: i32) -> [usize; 4] {
+        let vx = (self.nx + 1) as usize;
+        let i = iz as usize * vx + ix as usize;
+        [i, i + 1, i + vx, i + vx + 1]
+    }
+
+    /// The cell `(ix, iz)` holding `(x, z)` and the point's coordinates `(u, w)` in it, in `[0, 1)`;
+    /// `None` outside the grid.
+    #[inline]
+    fn locate(&self, x: f32, z: f32) -> Option<(i32, i32, f32, f32)> {
+        let gx = (x - self.origin.0) / CELL_SIZE;
+        let gz = (z - self.origin.1) / CELL_SIZE;
+        let (ix, iz) = (gx.floor() as i32, gz.floor() as i32);
+        if ix < 0 || iz < 0 || ix >= self.nx || iz >= self.nz {
+            return None;
+        }
+        Some((ix, iz, gx - ix as f32, gz - iz as f32))
     }
 
     /// The four vertex heights `(h00, h10, h01, h11)` of cell `(ix, iz)`.
     #[inline]
     fn corners(&self, ix: i32, iz: i32) -> (f32, f32, f32, f32) {
-        let vx = (self.nx + 1) as usize;
-        let i = iz as usize * vx + ix as usize;
-        (
-            self.vy[i],
-            self.vy[i + 1],
-            self.vy[i + vx],
-            self.vy[i + vx + 1],
-        )
+        let [a, b, c, d] = self.corner_indices(ix, iz);
+        (self.vy[a], self.vy[b], self.vy[c], self.vy[d])
     }
 
     /// Ground Y at `(x, z)` (bilinear inside the grid, `far_y` outside).
     pub fn height(&self, x: f32, z: f32) -> f32 {
-        let gx = (x - self.origin.0) / CELL_SIZE;
-        let gz = (z - self.origin.1) / CELL_SIZE;
-        let (ix, iz) = (gx.floor() as i32, gz.floor() as i32);
-        if ix < 0 || iz < 0 || ix >= self.nx || iz >= self.nz {
-            return self.far_y;
-        }
-        let (u, w) = (gx - ix as f32, gz - iz as f32);
-        let (h00, h10, h01, h11) = self.corners(ix, iz);
-        h00 + (h10 - h00) * u + (h01 - h00) * w + (h00 - h10 - h01 + h11) * u * w
+        self.locate(x, z).map_or(self.far_y, |(ix, iz, u, w)| {
+            bilinear(self.corners(ix, iz), u, w)
+        })
     }
 
     /// First intersection in `(t0, t1]` of the ray `o + t d` with cell `(ix, iz)`'s bilinear patch.
