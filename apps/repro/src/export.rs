@@ -346,6 +346,13 @@ pub fn run(a: &ExportArgs) -> Result<CheckReport> {
     let (ckpt, _) = checkpoint::latest(&rd.checkpoints())?
         .with_context(|| format!("{} has no checkpoint yet", rd.checkpoints().display()))?;
     let model = Model::open(&a.run, Device::Cpu)?;
+    if model.cfg.experimental.pose_depth_features {
+        bail!(
+            "{}: its pose net reads the depth net's depth ([experimental] pose_depth_features = true), \
+             which the ONNX pose graph does not take as an input; export a run without it",
+            a.run.display()
+        );
+    }
     let run_abs =
         std::path::absolute(&a.run).with_context(|| format!("resolving {}", a.run.display()))?;
     let ckpt_abs =

@@ -6,7 +6,8 @@
 //! - [`DepthNet`] (the baseline), [`MultiTaskDepthNet`] (depth + transmission, one shared encoder),
 //!   [`ClearImageNet`] (the haze-free image);
 //! - [`PoseNet`] (ResNet-18 on pairs + BiLSTM, poses and explainability masks), optionally reading
-//!   [`cell_flow`]'s parameter-free coarse optical-flow features of each pair;
+//!   [`cell_flow`]'s parameter-free coarse optical-flow features of each pair and [`depth_cells`]'
+//!   cell means of the frames' log depth;
 //! - [`ResFlowNet`] (GeoNet's residual flow on top of the rigid flow, for the comparison preset);
 //! - [`Discriminator`] (LSGAN, GANVO-style) and [`Vgg16Features`] (frozen, for the perceptual loss,
 //!   implementing [`fogvo_losses::FeatureExtractor`]);
@@ -61,8 +62,8 @@ pub use motion::{
     cell_flow,
 };
 pub use pose::{
-    DEFAULT_DROPOUT, DEFAULT_LSTM_HIDDEN, DEFAULT_LSTM_LAYERS, POSE_DOF, POSE_SCALE, PoseNet,
-    PoseNetConfig, PoseOutput,
+    DEFAULT_DROPOUT, DEFAULT_LSTM_HIDDEN, DEFAULT_LSTM_LAYERS, DEPTH_CELLS, DEPTH_FEATURES,
+    POSE_DOF, POSE_SCALE, PoseNet, PoseNetConfig, PoseOutput, depth_cells,
 };
 pub use resflow::{
     FLOW_CHANNELS, RESFLOW_IN_FRAMES, RESFLOW_INPUT_CHANNELS, RESIDUAL_FLOW_SCALE, ResFlowInput,

@@ -6,7 +6,7 @@ use crate::decoder::{Decoder, DecoderConfig};
 use crate::error::{NetsError, Result};
 use crate::layers::{Linear, check_dims, linear};
 use crate::lstm::{BiLstm, LstmConfig};
-use crate::motion::{FLOW_FEATURES, cell_flow};
+use crate::motion::{FLOW_CELLS, FLOW_FEATURES, cell_flow};
 use crate::resnet::{ENCODER_STRIDE, EncoderConfig, NUM_FEATURES, ResNetEncoder};
 use tch::{Device, Tensor, nn};
 
@@ -62,6 +62,13 @@ pub struct PoseNetConfig {
     /// the first fully connected layer: `f = relu(fc1([pool(enc(I_i, I_i+1)), flow(I_i, I_i+1)]))`.
     /// Not in the paper (an option of this project, after Costante et al. 2016). Default false.
     pub flow_features: bool,
+    /// When true, the network also reads a depth map of every frame ([`PoseNet::forward_with`]):
+    /// each pair's [`depth_cells`] features ([`DEPTH_FEATURES`], the cell means of `ln D` of both
+    /// frames, without gradient) are concatenated to the pooled features before `fc1`, beside the
+    /// flow features. With the ground at a known height in every frame, the depth map tells the
+    /// regressor the scene's scale in the depth's unit, which the sideways motion of a camera ahead
+    /// of its axle needs (`t_x = L yaw`). Not in the paper. Default false.
+    pub depth_features: bool,
 }
 
 impl Default for PoseNetConfig {
@@ -83,6 +90,7 @@ impl Default for PoseNetConfig {
             rotation_scale: None,
             initial_pose: None,
             flow_features: false,
+            depth_features: false,
         }
     }
 }
@@ -106,8 +114,46 @@ impl PoseNetConfig {
             rotation_scale: None,
             initial_pose: None,
             flow_features: false,
+            depth_features: false,
         }
     }
+}
+
+/// Cells of the grid the log depth is averaged over, (rows, columns): the flow's grid.
+pub const DEPTH_CELLS: (i64, i64) = FLOW_CELLS;
+/// Depth features per pair: two frames times `rows * columns` = 96.
+pub const DEPTH_FEATURES: i64 = FRAMES_PER_PAIR * DEPTH_CELLS.0 * DEPTH_CELLS.1;
+/// Depths below this are clamped before the log.
+const DEPTH_FLOOR: f64 = 1e-6;
+
+/// The depth features (B (L-1), [`DEPTH_FEATURES`]) of a snippet's depth maps `depth`
+/// (B, L, 1, H, W), H and W at least the grid's: for pair `i` and cell `c` of a
+/// [`DEPTH_CELLS`] grid (adaptive average pooling), `[mean_c ln D_i, mean_c ln D_i+1]`, ordered
+/// frame, then cells row-major, with `D` clamped to at least 1e-6. Computed without gradient.
+pub fn depth_cells(depth: &Tensor) -> Result<Tensor> {
+    let expected = format!("(B, L, 1, H, W) with L >= 2 and H, W >= {:?}", DEPTH_CELLS);
+    let size = check_dims(depth, "depth", 5, &expected)?;
+    let (b, l, h, w) = (size[0], size[1], size[3], size[4]);
+    if b < 1 || l < 2 || size[2] != 1 || h < DEPTH_CELLS.0 || w < DEPTH_CELLS.1 {
+        return Err(NetsError::Shape {
+            arg: "depth",
+            expected,
+            got: size,
+        });
+    }
+    tch::no_grad(|| -> Result<Tensor> {
+        let cells = depth
+            .f_reshape([b * l, 1, h, w])?
+            .f_clamp_min(DEPTH_FLOOR)?
+            .f_log()?
+            .f_adaptive_avg_pool2d([DEPTH_CELLS.0, DEPTH_CELLS.1])?
+            .f_reshape([b, l, DEPTH_CELLS.0 * DEPTH_CELLS.1])?;
+        let n = l - 1;
+        Ok(
+            Tensor::f_cat(&[&cells.f_narrow(1, 0, n)?, &cells.f_narrow(1, 1, n)?], 2)?
+                .f_reshape([b * n, DEPTH_FEATURES])?,
+        )
+    })
 }
 
 /// `[r, r, r, t, t, t]`: the factor on each regressed DoF (`rotation_scale` or `pose_scale`, then
@@ -194,9 +240,14 @@ impl PoseNet {
         } else {
             0
         };
+        let depth_dim = if config.depth_features {
+            DEPTH_FEATURES
+        } else {
+            0
+        };
         let fc1 = linear(
             &(path / "fc1"),
-            ch[NUM_FEATURES - 1] + flow_dim,
+            ch[NUM_FEATURES - 1] + flow_dim + depth_dim,
             config.feature_dim,
         )?;
         let fc2 = linear(&(path / "fc2"), config.feature_dim, config.feature_dim)?;
@@ -291,16 +342,51 @@ impl PoseNet {
     }
 
     /// Poses and masks of `snippet` (B, L, 3, H, W), L >= 2, H and W multiples of 32.
+    /// A network built with `depth_features` needs [`PoseNet::forward_with`] instead.
     pub fn forward_t(&self, snippet: &Tensor, train: bool) -> Result<PoseOutput> {
-        self.run(snippet, train, true)
+        self.run(snippet, None, train, true)
     }
 
     /// Poses only (the test-time path: the mask decoder is skipped, `masks` is empty).
     pub fn poses_t(&self, snippet: &Tensor, train: bool) -> Result<PoseOutput> {
-        self.run(snippet, train, false)
+        self.run(snippet, None, train, false)
     }
 
-    fn run(&self, snippet: &Tensor, train: bool, with_masks: bool) -> Result<PoseOutput> {
+    /// [`PoseNet::forward_t`] with the frames' depth maps `depth` (B, L, 1, H', W'), any unit,
+    /// H' and W' at least [`DEPTH_CELLS`]; `Some` exactly when the network was built with
+    /// `depth_features` (else a [`NetsError::Config`] error). `with_masks = false` is
+    /// [`PoseNet::poses_t`]'s path.
+    pub fn forward_with(
+        &self,
+        snippet: &Tensor,
+        depth: Option<&Tensor>,
+        train: bool,
+        with_masks: bool,
+    ) -> Result<PoseOutput> {
+        self.run(snippet, depth, train, with_masks)
+    }
+
+    fn run(
+        &self,
+        snippet: &Tensor,
+        depth: Option<&Tensor>,
+        train: bool,
+        with_masks: bool,
+    ) -> Result<PoseOutput> {
+        if depth.is_some() != self.config.depth_features {
+            return Err(NetsError::Config {
+                field: "depth_features",
+                reason: format!(
+                    "{} but the pose net was {} a depth map",
+                    self.config.depth_features,
+                    if depth.is_some() {
+                        "given"
+                    } else {
+                        "not given"
+                    }
+                ),
+            });
+        }
         let expected =
             format!("(B, L, 3, H, W) with L >= 2 and H, W multiples of {ENCODER_STRIDE}");
         let size = check_dims(snippet, "snippet", 5, &expected)?;
@@ -334,6 +420,18 @@ impl PoseNet {
                 &next.f_reshape([b * n, 3, h, w])?,
             )?;
             pooled = Tensor::f_cat(&[&pooled, &flow.f_to_kind(pooled.kind())?], 1)?;
+        }
+        if let Some(depth) = depth {
+            let dsize = depth.size();
+            if dsize.len() != 5 || dsize[0] != b || dsize[1] != l {
+                return Err(NetsError::Shape {
+                    arg: "depth",
+                    expected: format!("({b}, {l}, 1, H', W'): the snippet's B and L"),
+                    got: dsize,
+                });
+            }
+            let cells = depth_cells(depth)?;
+            pooled = Tensor::f_cat(&[&pooled, &cells.f_to_kind(pooled.kind())?], 1)?;
         }
         let f = self
             .fc1

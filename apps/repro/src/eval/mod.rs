@@ -110,8 +110,7 @@ impl Model {
                 let x = Tensor::stack(&snippets, 0).to_device(self.device);
                 let poses = self
                     .nets
-                    .pose
-                    .forward_t(&x, false)?
+                    .poses(&self.cfg, &x, None, false, false)?
                     .poses
                     .to_device(Device::Cpu)
                     .to_kind(Kind::Double);

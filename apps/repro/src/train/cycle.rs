@@ -542,16 +542,33 @@ fn backward_pose(
 ) -> Result<(Tensor, Vec<Tensor>)> {
     let train_bn = cfg.recipe.backward_pose_bn == BatchNormMode::Train;
     let pose = &nets.generator.pose;
+    let (b, l, h, w) = (f.b, f.l, f.h, f.w);
+    let (first, count) = (f.arr.first, f.arr.count);
+    // `[experimental] pose_depth_features`: the real frames' depth (B, L, 1, H', W'), Î_pre reading I_pre's.
+    let depth = cfg
+        .experimental
+        .pose_depth_features
+        .then(|| cfg.recipe.pose_depth(&f.depth_out.disparities[0], b, l))
+        .transpose()?;
     if cfg.recipe.backward_pose_input == BackwardPoseInput::Pair {
         let pairs = Tensor::stack(&[synth, cur], 1); // (N, 2, 3, H, W)
+        let depth = depth.map(|d| {
+            let s = d.size();
+            let frames = |i: i64| d.narrow(1, i, count).reshape([b * count, 1, s[3], s[4]]);
+            Tensor::stack(&[frames(first), frames(f.arr.sources[f.arr.synth].0)], 1)
+        });
         let out = pose
-            .forward_t(&pairs, train_bn)
+            .forward_with(&pairs, depth.as_ref(), train_bn, true)
             .context("pose network (backward half)")?;
         return Ok((out.poses.reshape([-1, 6]), out.masks));
     }
-    let (b, l, h, w) = (f.b, f.l, f.h, f.w);
     let snippet = f.flat.view([b, l, 3, h, w]);
-    let (first, count) = (f.arr.first, f.arr.count);
+    let depth = depth.map(|d| {
+        let s = d.size();
+        d.unsqueeze(1)
+            .expand([b, count, l, 1, s[3], s[4]], false)
+            .reshape([b * count, l, 1, s[3], s[4]])
+    });
     let synth = synth.view([b, count, 3, h, w]);
     let snippets: Vec<Tensor> = (0..count)
         .map(|k| {
@@ -569,7 +586,7 @@ fn backward_pose(
     // (B, count, L, 3, H, W) -> (B count, L, 3, H, W): the order of `synth` and `p_f`.
     let snippets = Tensor::stack(&snippets, 1).reshape([b * count, l, 3, h, w]);
     let out = pose
-        .forward_t(&snippets, train_bn)
+        .forward_with(&snippets, depth.as_ref(), train_bn, true)
         .context("pose network (backward half, snippet)")?;
     // Pair first + k of the k-th snippet of each batch element.
     let own_pair = |t: &Tensor| -> Tensor {
@@ -707,8 +724,13 @@ fn forward_pass(cfg: &TrainConfig, nets: &Networks, batch: &Batch) -> Result<For
         .context("depth network")?;
     let pose_f = nets
         .generator
-        .pose
-        .forward_t(&batch.frames, true)
+        .poses(
+            cfg,
+            &batch.frames,
+            Some(&depth_out.disparities[0]),
+            true,
+            true,
+        )
         .context("pose network (forward half)")?;
     let p_f = pose_f.poses.reshape([b * (l - 1), 6]);
     let t_pairs = se3::pose_vec_to_matrix(&p_f)?.view([b, l - 1, 4, 4]);

@@ -64,8 +64,7 @@ pub fn flow_forward(
             .disparities(&batch.frames.reshape([b * l, 3, h, w]))
             .context("depth network (frozen)")?;
         let poses = g
-            .pose
-            .forward_t(&batch.frames, false)
+            .poses(cfg, &batch.frames, Some(&disparities[0]), false, false)
             .context("pose network (frozen)")?
             .poses
             .reshape([b * (l - 1), 6]);

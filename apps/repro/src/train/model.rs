@@ -10,7 +10,8 @@ use tch::{Device, Tensor};
 use fogvo_nets::{
     ClearImageNet, DecoderConfig, DepthNet, Discriminator, DiscriminatorConfig, EncoderConfig,
     EncoderDecoderConfig, LEAKY_SLOPE, LoadOptions, MultiTaskDepthNet, PoseNet, PoseNetConfig,
-    ResFlowNet, ResFlowNetConfig, Vgg16Features, VggConfig, WeightsInit, load_or_random,
+    PoseOutput, ResFlowNet, ResFlowNetConfig, Vgg16Features, VggConfig, WeightsInit,
+    load_or_random,
 };
 
 use super::config::TrainConfig;
@@ -166,6 +167,7 @@ pub fn pose_config(cfg: &TrainConfig) -> Result<PoseNetConfig> {
         rotation_scale: (m.rotation_scale > 0.0).then_some(m.rotation_scale),
         initial_pose: cfg.recipe.initial_pose()?,
         flow_features: m.pose_flow_features,
+        depth_features: cfg.experimental.pose_depth_features,
     })
 }
 
@@ -250,6 +252,45 @@ impl InferenceNets {
         super::checkpoint::load_net(dir, DEPTH, &mut self.depth_vs)?;
         super::checkpoint::load_net(dir, POSE, &mut self.pose_vs)?;
         Ok(())
+    }
+
+    /// The pose net on `snippet` (B, L, 3, H, W). With `[experimental] pose_depth_features` it also reads
+    /// every frame's depth in the warps' unit ([`super::recipe::RecipeConfig::pose_depth`]): of
+    /// `disp0` (B L, 1, H, W), the depth net's scale-0 disparities when the caller has them, else
+    /// of a depth forward here in evaluation mode without gradient. `with_masks = false` skips the
+    /// mask decoder (`PoseNet::poses_t`).
+    pub fn poses(
+        &self,
+        cfg: &TrainConfig,
+        snippet: &Tensor,
+        disp0: Option<&Tensor>,
+        train: bool,
+        with_masks: bool,
+    ) -> Result<PoseOutput> {
+        if !cfg.experimental.pose_depth_features {
+            return Ok(self.pose.forward_with(snippet, None, train, with_masks)?);
+        }
+        let s = snippet.size();
+        anyhow::ensure!(
+            s.len() == 5,
+            "pose net: the snippet must be (B, L, 3, H, W), got {s:?}"
+        );
+        let (b, l) = (s[0], s[1]);
+        let disp = match disp0 {
+            Some(d) => d.shallow_clone(),
+            None => tch::no_grad(|| -> Result<Tensor> {
+                let flat = snippet.reshape([b * l, s[2], s[3], s[4]]);
+                let mut d = self
+                    .depth
+                    .disparities(&flat)
+                    .context("depth network (pose input)")?;
+                Ok(d.swap_remove(0))
+            })?,
+        };
+        let depth = cfg.recipe.pose_depth(&disp, b, l)?;
+        Ok(self
+            .pose
+            .forward_with(snippet, Some(&depth), train, with_masks)?)
     }
 }
 

@@ -206,6 +206,27 @@ impl RecipeConfig {
         }
     }
 
+    /// The depth maps the pose net reads with `[experimental] pose_depth_features`: the warps' depth of
+    /// the scale-0 disparities `disp` (B L, 1, H, W) of B snippets of L frames, in this unit (a
+    /// snippet unit over each snippet's L frames), without gradient: (B, L, 1, H, W).
+    pub fn pose_depth(&self, disp: &tch::Tensor, b: i64, l: i64) -> anyhow::Result<tch::Tensor> {
+        use fogvo_warp::{MAX_DEPTH, MIN_DEPTH, disp_to_depth, mean_normalised_depth};
+        let s = disp.size();
+        anyhow::ensure!(
+            s.len() == 4 && s[0] == b * l && s[1] == 1,
+            "pose depth: disparities must be ({}, 1, H, W), got {s:?}",
+            b * l
+        );
+        let disp = disp.detach();
+        let depth = match self.mean_over(l as usize) {
+            None => disp_to_depth(&disp, MIN_DEPTH, MAX_DEPTH)?,
+            Some(over) => {
+                mean_normalised_depth(&disp, MIN_DEPTH, MAX_DEPTH, self.mean_depth, over)?
+            }
+        };
+        Ok(depth.view([b, l, 1, s[2], s[3]]))
+    }
+
     /// The fogvo-warp normalisation of the warps' depth for snippets of `snippet_length` frames
     /// (`None`: the bounded map).
     pub fn mean_over(&self, snippet_length: usize) -> Option<fogvo_warp::MeanOver> {
@@ -219,7 +240,7 @@ impl RecipeConfig {
 }
 
 /// `[experimental]`: switches kept to reproduce earlier measurements; one value in every shipped
-/// config. Not a recipe: see docs/METHOD.md items 5, 8, 18 and 20 for what the other values did.
+/// config. Not a recipe: see docs/METHOD.md items 5, 8, 18, 20 and 21 for what the other values did.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ExperimentalConfig {
@@ -243,6 +264,11 @@ pub struct ExperimentalConfig {
     /// L_cyc alone). In [0, 1]; docs/METHOD.md item 20.
     #[serde(default = "default_backward_pose_grad")]
     pub backward_pose_grad: f64,
+    /// Whether the pose net also reads the depth net's depth of every frame, in the warps' unit and
+    /// without gradient (`fogvo_nets::depth_cells`; `false` in every config: three demo seeds showed
+    /// no change, docs/METHOD.md item 21).
+    #[serde(default)]
+    pub pose_depth_features: bool,
 }
 
 fn default_backward_pose_grad() -> f64 {
@@ -257,6 +283,7 @@ impl Default for ExperimentalConfig {
             valid_mask: false,
             cycle_gradient: CycleGradient::Both,
             backward_pose_grad: 1.0,
+            pose_depth_features: false,
         }
     }
 }

@@ -571,6 +571,65 @@ fn vid2depth_preset_and_pose_options_take_a_finite_step() {
     assert!(rows(&t).0 > 0.0);
 }
 
+/// `[experimental] pose_depth_features`: the complete method steps with the pose net reading the depth
+/// net's depth, with either backward pose input; the depth columns of the pose net's first layer
+/// train; and the test-time path (depth computed inside, evaluation mode) gives exactly the poses
+/// of the same depth handed in.
+#[test]
+fn pose_depth_features_train_and_match_at_test_time() {
+    use super::recipe::BackwardPoseInput;
+    let _g = rng_lock();
+    let dir = tempfile::tempdir().unwrap();
+    let root = world(dir.path());
+    for input in [BackwardPoseInput::Pair, BackwardPoseInput::Snippet] {
+        let mut cfg = tiny("complete");
+        cfg.experimental.pose_depth_features = true;
+        cfg.recipe.backward_pose_input = input;
+        cfg.validate().unwrap();
+        let mut t = Trainer::new(&cfg, Device::Cpu, None).unwrap();
+        let fc1 = |t: &Trainer| {
+            let vars = t.nets.generator.pose_vs.variables();
+            let (_, w) = vars
+                .iter()
+                .find(|(k, _)| k.ends_with("fc1.weight"))
+                .unwrap();
+            w.copy()
+        };
+        let before = fc1(&t);
+        // Two steps: the zero-weight regressor of `initial_pose` passes no gradient back at the first.
+        let mut last = None;
+        for step in 0..2 {
+            last = Some(t.train_step(&world_batch(&root, &cfg, step)).unwrap().0);
+        }
+        let (l, batch) = (last.unwrap(), world_batch(&root, &cfg, 0));
+        for k in ["photometric", "cycle"] {
+            assert!(l.values[k].is_finite(), "{input:?}: {k} = {}", l.values[k]);
+        }
+        let (cols, d) = (before.size()[1], fogvo_nets::DEPTH_FEATURES);
+        let moved = (fc1(&t).narrow(1, cols - d, d) - before.narrow(1, cols - d, d))
+            .abs()
+            .max()
+            .double_value(&[]);
+        assert!(moved > 0.0, "{input:?}: the depth columns did not train");
+
+        let g = &t.nets.generator;
+        let s = batch.frames.size();
+        let flat = batch.frames.reshape([s[0] * s[1], 3, s[3], s[4]]);
+        let (given, inside) = tch::no_grad(|| {
+            let disp = g.depth.disparities(&flat).unwrap();
+            (
+                g.poses(&cfg, &batch.frames, Some(&disp[0]), false, false)
+                    .unwrap()
+                    .poses,
+                g.poses(&cfg, &batch.frames, None, false, false)
+                    .unwrap()
+                    .poses,
+            )
+        });
+        assert_eq!((given - inside).abs().max().double_value(&[]), 0.0);
+    }
+}
+
 /// The tiny world of [`world`] with the right camera (`repro synth --right`).
 fn stereo_world(dir: &Path) -> PathBuf {
     tiny_world(dir, "stereo-world", true)

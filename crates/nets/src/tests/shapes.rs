@@ -538,6 +538,88 @@ fn rotation_scale_and_flow_features_change_only_what_they_say() {
     assert!(PoseNetConfig::default().rotation_scale.is_none());
 }
 
+/// `depth_cells` is the cell mean of ln D per frame (a known answer on a map whose cells are
+/// constant), pairs `(i, i+1)` in order; a pose net with `depth_features` reads 96 more inputs in
+/// `fc1`, answers a different depth map with other poses and refuses a missing, unexpected or
+/// misshapen one.
+#[test]
+fn depth_features_are_cell_log_means_and_change_the_poses() {
+    // Frame f's cell (r, c) of a 4x12 grid (8x8 pixels each) holds depth exp(f + r / 4 + c / 12).
+    let (h, w) = (32i64, 96i64);
+    let mut v = Vec::with_capacity((3 * h * w) as usize);
+    for f in 0..3 {
+        for y in 0..h {
+            for x in 0..w {
+                v.push((f as f32 + (y / 8) as f32 / 4.0 + (x / 8) as f32 / 12.0).exp());
+            }
+        }
+    }
+    let depth = Tensor::from_slice(&v).view([1, 3, 1, h, w]);
+    let cells = crate::depth_cells(&depth).unwrap();
+    assert_eq!(cells.size(), [2, crate::DEPTH_FEATURES]);
+    for pair in 0..2i64 {
+        for frame in 0..2i64 {
+            for r in 0..4i64 {
+                for c in 0..12i64 {
+                    let got = cells.double_value(&[pair, frame * 48 + r * 12 + c]);
+                    let want = (pair + frame) as f64 + r as f64 / 4.0 + c as f64 / 12.0;
+                    assert!(
+                        (got - want).abs() < 1e-5,
+                        "pair {pair} frame {frame} cell {r},{c}: {got} vs {want}"
+                    );
+                }
+            }
+        }
+    }
+    assert!(
+        crate::depth_cells(&Tensor::ones([1, 3, 1, 2, 96], (Kind::Float, Device::Cpu))).is_err()
+    );
+
+    let snippet = Tensor::rand([1, 3, 3, 64, 64], (Kind::Float, Device::Cpu));
+    let cfg = PoseNetConfig {
+        depth_features: true,
+        ..PoseNetConfig::tiny()
+    };
+    let vs = VarStore::new(Device::Cpu);
+    let net = PoseNet::new(&vs.root(), &cfg).unwrap();
+    let vs_plain = VarStore::new(Device::Cpu);
+    let plain = PoseNet::new(&vs_plain.root(), &PoseNetConfig::tiny()).unwrap();
+    assert_eq!(
+        vs.variables()["fc1.weight"].size()[1],
+        vs_plain.variables()["fc1.weight"].size()[1] + crate::DEPTH_FEATURES
+    );
+    let near = Tensor::full([1, 3, 1, 64, 64], 0.05, (Kind::Float, Device::Cpu));
+    let far = Tensor::full([1, 3, 1, 64, 64], 0.2, (Kind::Float, Device::Cpu));
+    let a = net
+        .forward_with(&snippet, Some(&near), false, false)
+        .unwrap()
+        .poses;
+    let b = net
+        .forward_with(&snippet, Some(&far), false, false)
+        .unwrap()
+        .poses;
+    assert_eq!(a.size(), [1, 2, 6]);
+    assert!((&a - &b).abs().max().double_value(&[]) > 0.0);
+    // The same map again gives the same poses (evaluation mode, no dropout).
+    let a2 = net
+        .forward_with(&snippet, Some(&near), false, false)
+        .unwrap()
+        .poses;
+    assert!((&a - a2).abs().max().double_value(&[]) == 0.0);
+    assert!(net.forward_t(&snippet, false).is_err());
+    assert!(
+        plain
+            .forward_with(&snippet, Some(&near), false, true)
+            .is_err()
+    );
+    let wrong_l = Tensor::full([1, 2, 1, 64, 64], 0.1, (Kind::Float, Device::Cpu));
+    assert!(
+        net.forward_with(&snippet, Some(&wrong_l), false, true)
+            .is_err()
+    );
+    assert!(!PoseNetConfig::default().depth_features);
+}
+
 /// The rotation gate: 0 gives exactly zero rotations and no gradient on the last layer's rotation
 /// rows (the translation rows still get one), 0.5 halves a pose CNN's rotations and leaves its
 /// translations, 1 gives back the ungated poses, and a gate outside [0, 1] is refused.
