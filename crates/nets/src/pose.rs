@@ -344,12 +344,12 @@ impl PoseNet {
     /// Poses and masks of `snippet` (B, L, 3, H, W), L >= 2, H and W multiples of 32.
     /// A network built with `depth_features` needs [`PoseNet::forward_with`] instead.
     pub fn forward_t(&self, snippet: &Tensor, train: bool) -> Result<PoseOutput> {
-        self.run(snippet, None, train, true)
+        self.forward_with(snippet, None, train, true)
     }
 
     /// Poses only (the test-time path: the mask decoder is skipped, `masks` is empty).
     pub fn poses_t(&self, snippet: &Tensor, train: bool) -> Result<PoseOutput> {
-        self.run(snippet, None, train, false)
+        self.forward_with(snippet, None, train, false)
     }
 
     /// [`PoseNet::forward_t`] with the frames' depth maps `depth` (B, L, 1, H', W'), any unit,
@@ -357,16 +357,6 @@ impl PoseNet {
     /// `depth_features` (else a [`NetsError::Config`] error). `with_masks = false` is
     /// [`PoseNet::poses_t`]'s path.
     pub fn forward_with(
-        &self,
-        snippet: &Tensor,
-        depth: Option<&Tensor>,
-        train: bool,
-        with_masks: bool,
-    ) -> Result<PoseOutput> {
-        self.run(snippet, depth, train, with_masks)
-    }
-
-    fn run(
         &self,
         snippet: &Tensor,
         depth: Option<&Tensor>,

@@ -544,15 +544,10 @@ fn backward_pose(
     let pose = &nets.generator.pose;
     let (b, l, h, w) = (f.b, f.l, f.h, f.w);
     let (first, count) = (f.arr.first, f.arr.count);
-    // `[experimental] pose_depth_features`: the real frames' depth (B, L, 1, H', W'), Î_pre reading I_pre's.
-    let depth = cfg
-        .experimental
-        .pose_depth_features
-        .then(|| cfg.recipe.pose_depth(&f.depth_out.disparities[0], b, l))
-        .transpose()?;
+    // The forward pass's pose-net depth (B, L, 1, H', W'), if any: Î_pre reads I_pre's.
     if cfg.recipe.backward_pose_input == BackwardPoseInput::Pair {
         let pairs = Tensor::stack(&[synth, cur], 1); // (N, 2, 3, H, W)
-        let depth = depth.map(|d| {
+        let depth = f.pose_depth.as_ref().map(|d| {
             let s = d.size();
             let frames = |i: i64| d.narrow(1, i, count).reshape([b * count, 1, s[3], s[4]]);
             Tensor::stack(&[frames(first), frames(f.arr.sources[f.arr.synth].0)], 1)
@@ -563,7 +558,7 @@ fn backward_pose(
         return Ok((out.poses.reshape([-1, 6]), out.masks));
     }
     let snippet = f.flat.view([b, l, 3, h, w]);
-    let depth = depth.map(|d| {
+    let depth = f.pose_depth.as_ref().map(|d| {
         let s = d.size();
         d.unsqueeze(1)
             .expand([b, count, l, 1, s[3], s[4]], false)
@@ -699,6 +694,9 @@ struct ForwardPass {
     /// The snippets' frames flattened (B L, 3, H, W), the depth net's input.
     flat: Tensor,
     depth_out: DepthOutput,
+    /// What the pose net reads beside the frames (`[experimental] pose_depth_features`), (B, L, 1,
+    /// H, W); the backward pose pass reuses it.
+    pose_depth: Option<Tensor>,
     pose_f: fogvo_nets::PoseOutput,
     /// `p_f` of every pair (B (L-1), 6) and its transforms T(p_f) (B, L-1, 4, 4).
     p_f: Tensor,
@@ -722,15 +720,13 @@ fn forward_pass(cfg: &TrainConfig, nets: &Networks, batch: &Batch) -> Result<For
         .depth
         .forward_t(&flat, true)
         .context("depth network")?;
+    let pose_depth =
+        nets.generator
+            .pose_input_depth(cfg, &batch.frames, Some(&depth_out.disparities[0]))?;
     let pose_f = nets
         .generator
-        .poses(
-            cfg,
-            &batch.frames,
-            Some(&depth_out.disparities[0]),
-            true,
-            true,
-        )
+        .pose
+        .forward_with(&batch.frames, pose_depth.as_ref(), true, true)
         .context("pose network (forward half)")?;
     let p_f = pose_f.poses.reshape([b * (l - 1), 6]);
     let t_pairs = se3::pose_vec_to_matrix(&p_f)?.view([b, l - 1, 4, 4]);
@@ -744,6 +740,7 @@ fn forward_pass(cfg: &TrainConfig, nets: &Networks, batch: &Batch) -> Result<For
         w,
         flat,
         depth_out,
+        pose_depth,
         pose_f,
         p_f,
         t_pairs,

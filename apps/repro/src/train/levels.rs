@@ -4,7 +4,7 @@
 use anyhow::Result;
 use tch::Tensor;
 
-use fogvo_warp::{MAX_DEPTH, MIN_DEPTH, PyramidGrid, disp_to_depth, mean_normalised_depth};
+use fogvo_warp::PyramidGrid;
 
 use super::config::TrainConfig;
 use super::cycle::Batch;
@@ -79,32 +79,12 @@ impl Level {
     /// `recipe.depth_unit` gives (a snippet unit is computed over all L frames of each snippet).
     pub fn depth(&self, first: i64, count: i64, recipe: &RecipeConfig) -> Result<Tensor> {
         let (b, l, h, w) = self.dims();
-        let Some(over) = recipe.mean_over(l as usize) else {
-            let disp = self
-                .disp
-                .narrow(1, first, count)
-                .reshape([b * count, 1, h, w]);
-            return Ok(disp_to_depth(&disp, MIN_DEPTH, MAX_DEPTH)?);
-        };
-        if let fogvo_warp::MeanOver::Groups(_) = over {
-            let all = self.disp.reshape([b * l, 1, h, w]);
-            let depth = mean_normalised_depth(&all, MIN_DEPTH, MAX_DEPTH, recipe.mean_depth, over)?;
-            return Ok(depth
-                .view([b, l, 1, h, w])
-                .narrow(1, first, count)
-                .reshape([b * count, 1, h, w]));
+        let frames = |t: &Tensor| t.narrow(1, first, count).reshape([b * count, 1, h, w]);
+        if let Some(fogvo_warp::MeanOver::Groups(_)) = recipe.mean_over(l as usize) {
+            let depth = recipe.warp_depth(&self.disp.reshape([b * l, 1, h, w]), l)?;
+            return Ok(frames(&depth.view([b, l, 1, h, w])));
         }
-        let disp = self
-            .disp
-            .narrow(1, first, count)
-            .reshape([b * count, 1, h, w]);
-        Ok(mean_normalised_depth(
-            &disp,
-            MIN_DEPTH,
-            MAX_DEPTH,
-            recipe.mean_depth,
-            over,
-        )?)
+        recipe.warp_depth(&frames(&self.disp), l)
     }
 }
 

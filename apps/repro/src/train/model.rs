@@ -254,11 +254,8 @@ impl InferenceNets {
         Ok(())
     }
 
-    /// The pose net on `snippet` (B, L, 3, H, W). With `[experimental] pose_depth_features` it also reads
-    /// every frame's depth in the warps' unit ([`super::recipe::RecipeConfig::pose_depth`]): of
-    /// `disp0` (B L, 1, H, W), the depth net's scale-0 disparities when the caller has them, else
-    /// of a depth forward here in evaluation mode without gradient. `with_masks = false` skips the
-    /// mask decoder (`PoseNet::poses_t`).
+    /// The pose net on `snippet` (B, L, 3, H, W), with [`InferenceNets::pose_input_depth`]'s depth
+    /// of `disp0`. `with_masks = false` skips the mask decoder (`PoseNet::poses_t`).
     pub fn poses(
         &self,
         cfg: &TrainConfig,
@@ -267,8 +264,25 @@ impl InferenceNets {
         train: bool,
         with_masks: bool,
     ) -> Result<PoseOutput> {
+        let depth = self.pose_input_depth(cfg, snippet, disp0)?;
+        Ok(self
+            .pose
+            .forward_with(snippet, depth.as_ref(), train, with_masks)?)
+    }
+
+    /// What the pose net reads beside `snippet` (B, L, 3, H, W): `None` without `[experimental]
+    /// pose_depth_features`, else every frame's depth in the warps' unit
+    /// ([`super::recipe::RecipeConfig::pose_depth`], (B, L, 1, H, W)) of `disp0` (B L, 1, H, W), the
+    /// depth net's scale-0 disparities when the caller has them, or of a depth forward here in
+    /// evaluation mode without gradient.
+    pub fn pose_input_depth(
+        &self,
+        cfg: &TrainConfig,
+        snippet: &Tensor,
+        disp0: Option<&Tensor>,
+    ) -> Result<Option<Tensor>> {
         if !cfg.experimental.pose_depth_features {
-            return Ok(self.pose.forward_with(snippet, None, train, with_masks)?);
+            return Ok(None);
         }
         let s = snippet.size();
         anyhow::ensure!(
@@ -287,10 +301,7 @@ impl InferenceNets {
                 Ok(d.swap_remove(0))
             })?,
         };
-        let depth = cfg.recipe.pose_depth(&disp, b, l)?;
-        Ok(self
-            .pose
-            .forward_with(snippet, Some(&depth), train, with_masks)?)
+        Ok(Some(cfg.recipe.pose_depth(&disp, b, l)?))
     }
 }
 

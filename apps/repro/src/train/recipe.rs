@@ -210,21 +210,26 @@ impl RecipeConfig {
     /// the scale-0 disparities `disp` (B L, 1, H, W) of B snippets of L frames, in this unit (a
     /// snippet unit over each snippet's L frames), without gradient: (B, L, 1, H, W).
     pub fn pose_depth(&self, disp: &tch::Tensor, b: i64, l: i64) -> anyhow::Result<tch::Tensor> {
-        use fogvo_warp::{MAX_DEPTH, MIN_DEPTH, disp_to_depth, mean_normalised_depth};
         let s = disp.size();
         anyhow::ensure!(
             s.len() == 4 && s[0] == b * l && s[1] == 1,
             "pose depth: disparities must be ({}, 1, H, W), got {s:?}",
             b * l
         );
-        let disp = disp.detach();
-        let depth = match self.mean_over(l as usize) {
-            None => disp_to_depth(&disp, MIN_DEPTH, MAX_DEPTH)?,
-            Some(over) => {
-                mean_normalised_depth(&disp, MIN_DEPTH, MAX_DEPTH, self.mean_depth, over)?
-            }
-        };
-        Ok(depth.view([b, l, 1, s[2], s[3]]))
+        Ok(self
+            .warp_depth(&disp.detach(), l)?
+            .view([b, l, 1, s[2], s[3]]))
+    }
+
+    /// The warps' depth of the disparities `disp` (N, 1, h, w) in this unit, for snippets of `l`
+    /// frames: the bounded map, or mean-normalised (a snippet unit groups rows `l` at a time, so
+    /// `disp` must hold whole snippets in order).
+    pub fn warp_depth(&self, disp: &tch::Tensor, l: i64) -> anyhow::Result<tch::Tensor> {
+        use fogvo_warp::{MAX_DEPTH, MIN_DEPTH, disp_to_depth, mean_normalised_depth};
+        Ok(match self.mean_over(l as usize) {
+            None => disp_to_depth(disp, MIN_DEPTH, MAX_DEPTH)?,
+            Some(over) => mean_normalised_depth(disp, MIN_DEPTH, MAX_DEPTH, self.mean_depth, over)?,
+        })
     }
 
     /// The fogvo-warp normalisation of the warps' depth for snippets of `snippet_length` frames

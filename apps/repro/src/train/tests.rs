@@ -510,6 +510,16 @@ fn recipe_options_change_their_loss_and_stay_finite() {
     }
 }
 
+/// A copy of the pose net's variable whose name ends with `suffix`.
+fn pose_weight(t: &Trainer, suffix: &str) -> Tensor {
+    let vars = t.nets.generator.pose_vs.variables();
+    let (_, w) = vars
+        .iter()
+        .find(|(k, _)| k.ends_with(suffix))
+        .unwrap_or_else(|| panic!("no pose variable *{suffix}"));
+    w.copy()
+}
+
 /// The `vid2depth` preset computes Vid2Depth's L_3D; the rotation teacher, the rotation scale and the
 /// flow features train; the yaw watch reads the world's ground truth.
 #[test]
@@ -548,11 +558,7 @@ fn vid2depth_preset_and_pose_options_take_a_finite_step() {
     cfg.validate().unwrap();
     let mut t = Trainer::new(&cfg, Device::Cpu, None).unwrap();
     let rows = |t: &Trainer| {
-        let vars = t.nets.generator.pose_vs.variables();
-        let (_, w) = vars
-            .iter()
-            .find(|(k, _)| k.ends_with("regressor.weight"))
-            .expect("the pose regressor");
+        let w = pose_weight(t, "regressor.weight");
         let max = |r: i64| w.narrow(0, r, 3).abs().max().double_value(&[]);
         (max(0), max(3))
     };
@@ -587,14 +593,7 @@ fn pose_depth_features_train_and_match_at_test_time() {
         cfg.recipe.backward_pose_input = input;
         cfg.validate().unwrap();
         let mut t = Trainer::new(&cfg, Device::Cpu, None).unwrap();
-        let fc1 = |t: &Trainer| {
-            let vars = t.nets.generator.pose_vs.variables();
-            let (_, w) = vars
-                .iter()
-                .find(|(k, _)| k.ends_with("fc1.weight"))
-                .unwrap();
-            w.copy()
-        };
+        let fc1 = |t: &Trainer| pose_weight(t, "fc1.weight");
         let before = fc1(&t);
         // Two steps: the zero-weight regressor of `initial_pose` passes no gradient back at the first.
         let mut last = None;
