@@ -115,6 +115,12 @@ impl BiLstm {
     }
 
     /// Features of the last layer for every step of `xs` (B, T, input_size): (B, T, dirs * hidden_size).
+    ///
+    /// `train` switches the dropout between layers. Without such dropout (`dropout == 0`) the
+    /// recurrence runs in training mode whatever `train` says: the values are the same, and cuDNN's
+    /// RNN backward refuses an evaluation-mode forward ("cudnn RNN backward can only be called in
+    /// training mode"), which a loss through a pose computed with `train = false` needs (the
+    /// trainer's backward pose pass with its batch norm in evaluation mode).
     pub fn forward_t(&self, xs: &Tensor, train: bool) -> Result<Tensor> {
         let expected = format!("(B, T, {})", self.config.input_size);
         let size = check_dims(xs, "xs", 3, &expected)?;
@@ -140,7 +146,7 @@ impl BiLstm {
             true,
             self.config.num_layers,
             self.config.dropout,
-            train,
+            train || self.config.dropout == 0.0,
             self.config.bidirectional,
             true,
         )?;

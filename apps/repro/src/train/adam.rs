@@ -108,17 +108,25 @@ impl Adam {
         }
     }
 
-    /// Global L2 norm of the current gradients (variables without a gradient count as 0).
+    /// Global L2 norm of the current gradients (variables without a gradient count as 0):
+    /// `sqrt(sum_v sum(g_v^2))`, summed in f64 on the variables' device and read once (one device
+    /// synchronisation per call, not one per variable: hundreds per step on a GPU).
     pub fn grad_norm(&self) -> f64 {
         tch::no_grad(|| {
-            let mut total = 0.0f64;
-            for (_, t) in &self.vars {
-                let g = t.grad();
-                if g.defined() {
-                    total += g.square().sum(tch::Kind::Double).double_value(&[]);
-                }
+            let sums: Vec<Tensor> = self
+                .vars
+                .iter()
+                .map(|(_, t)| t.grad())
+                .filter(|g| g.defined())
+                .map(|g| g.square().sum(tch::Kind::Double))
+                .collect();
+            if sums.is_empty() {
+                return 0.0;
             }
-            total.sqrt()
+            Tensor::stack(&sums, 0)
+                .sum(tch::Kind::Double)
+                .double_value(&[])
+                .sqrt()
         })
     }
 

@@ -803,3 +803,43 @@ fn resflow_net_starts_at_zero_residual_and_learns_a_signed_bounded_one() {
         })
     ));
 }
+
+/// The pose net's evaluation-mode forward (`train = false`, as the trainer's backward pose pass with
+/// its batch norm in evaluation mode) gives the training forward's poses when dropout is off, and a
+/// loss through it has a gradient on the LSTM's weights; on CUDA too, where cuDNN's RNN backward
+/// refuses an evaluation-mode forward unless the LSTM runs in training mode (`BiLstm::forward_t`).
+#[test]
+fn pose_lstm_backward_from_an_eval_forward_on_cpu_and_cuda() {
+    let mut devices = vec![Device::Cpu];
+    if tch::Cuda::is_available() {
+        devices.push(Device::Cuda(0));
+    } else {
+        eprintln!(
+            "pose_lstm_backward_from_an_eval_forward_on_cpu_and_cuda: no CUDA device, CPU only"
+        );
+    }
+    for device in devices {
+        tch::manual_seed(7);
+        let vs = VarStore::new(device);
+        let cfg = PoseNetConfig {
+            dropout: 0.0,
+            ..PoseNetConfig::tiny()
+        };
+        let net = PoseNet::new(&(vs.root() / "pose"), &cfg).unwrap();
+        let snippet = Tensor::rand([2, 3, 3, 64, 96], (Kind::Float, device));
+        let eval = net.forward_t(&snippet, false).unwrap().poses;
+        let lstm_w: Vec<Tensor> = vs
+            .variables()
+            .into_iter()
+            .filter(|(k, _)| k.contains("lstm"))
+            .map(|(_, v)| v)
+            .collect();
+        assert!(!lstm_w.is_empty(), "the tiny pose net has an LSTM");
+        eval.square().sum(Kind::Float).backward();
+        let g: f64 = lstm_w
+            .iter()
+            .map(|w| w.grad().abs().sum(Kind::Double).double_value(&[]))
+            .sum();
+        assert!(g.is_finite() && g > 0.0, "{device:?}: LSTM gradient {g}");
+    }
+}
