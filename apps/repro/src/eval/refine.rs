@@ -8,7 +8,10 @@
 //! `T(w) = [R(w) R0, t0]`: only the rotation is refined, the translation stays the network's. (With
 //! the translation refined too, `T(d) = exp(d) T0`, the 5-frame ATE of the demo-size runs became 2.5x
 //! worse: the direction of travel wandered by +-7 degrees on the learned depth, while the rotation,
-//! which does not depend on depth, improved; docs/RESULTS.md section B.) `w` minimises
+//! which does not depend on depth, improved; docs/RESULTS.md section B. Refining the rotation and
+//! the translation's heading alone, `T(w, h) = [R(w) R0, R_y(h) t0]`, at 128x416 made the heading
+//! worse too, by 0.15 degrees of error std on 09 and 10 for the Vid2Depth preset; section L.) `w`
+//! minimises
 //!
 //! `E(w) = mean_p V(p) min(pe(I_{i+1}<K T(w) D_i(p) K^-1 p>, I_i(p)), pe(I_{i+1}(p), I_i(p)))`
 //!
