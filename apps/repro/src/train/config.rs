@@ -535,6 +535,12 @@ impl TrainConfig {
                 bail!("{key} must be >= 1, got {v}");
             }
         }
+        if self.experimental.pose_width < 0 {
+            bail!(
+                "experimental.pose_width must be >= 0 (0 = model.encoder_width), got {}",
+                self.experimental.pose_width
+            );
+        }
         if m.disc_max_width < m.disc_width {
             bail!(
                 "model.disc_max_width ({}) must be >= model.disc_width ({})",

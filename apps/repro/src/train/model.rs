@@ -151,7 +151,7 @@ pub fn pose_config(cfg: &TrainConfig) -> Result<PoseNetConfig> {
         encoder: EncoderConfig {
             layers: m.pose_layers,
             in_frames: 2,
-            base_width: m.encoder_width,
+            base_width: cfg.experimental.pose_encoder_width(m.encoder_width),
         },
         feature_dim: m.pose_feature,
         dropout: m.dropout,
@@ -333,7 +333,7 @@ impl Networks {
                 &mut generator.pose_vs,
                 weights,
                 m.pose_layers,
-                m.encoder_width,
+                cfg.experimental.pose_encoder_width(m.encoder_width),
                 POSE,
             )?,
         ));

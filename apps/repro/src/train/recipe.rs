@@ -274,6 +274,22 @@ pub struct ExperimentalConfig {
     /// no change, docs/METHOD.md item 21).
     #[serde(default)]
     pub pose_depth_features: bool,
+    /// Base width of the pose encoder alone (`0` in every config: `[model] encoder_width`, which
+    /// the depth and clear-image encoders keep), to test whether the small nets' pose is short of
+    /// capacity; docs/METHOD.md item 22.
+    #[serde(default)]
+    pub pose_width: i64,
+}
+
+impl ExperimentalConfig {
+    /// The pose encoder's base width: `pose_width`, or `encoder_width` when it is 0.
+    pub fn pose_encoder_width(&self, encoder_width: i64) -> i64 {
+        if self.pose_width > 0 {
+            self.pose_width
+        } else {
+            encoder_width
+        }
+    }
 }
 
 fn default_backward_pose_grad() -> f64 {
@@ -289,6 +305,7 @@ impl Default for ExperimentalConfig {
             cycle_gradient: CycleGradient::Both,
             backward_pose_grad: 1.0,
             pose_depth_features: false,
+            pose_width: 0,
         }
     }
 }

@@ -994,3 +994,32 @@ fn backward_pose_snippet_equals_pair_for_a_pose_cnn() {
         snippet[k]
     );
 }
+
+/// `[experimental] pose_width`: the pose encoder alone gets the width (its stem convolution's output
+/// channels), the depth encoder keeps `[model] encoder_width`, and the complete method steps; a
+/// negative width is refused, naming the key.
+#[test]
+fn pose_width_widens_only_the_pose_encoder() {
+    let _g = rng_lock();
+    let dir = tempfile::tempdir().unwrap();
+    let root = world(dir.path());
+    let mut cfg = tiny("complete");
+    cfg.experimental.pose_width = 2 * cfg.model.encoder_width;
+    cfg.validate().unwrap();
+    let mut t = Trainer::new(&cfg, Device::Cpu, None).unwrap();
+    let stem = |vs: &tch::nn::VarStore| {
+        let vars = vs.variables();
+        let (_, w) = vars
+            .iter()
+            .find(|(k, _)| k.ends_with("conv1.weight") && !k.contains("layer"))
+            .expect("a stem convolution");
+        w.size()[0]
+    };
+    assert_eq!(stem(&t.nets.generator.pose_vs), 2 * cfg.model.encoder_width);
+    assert_eq!(stem(&t.nets.generator.depth_vs), cfg.model.encoder_width);
+    let (l, _) = t.train_step(&world_batch(&root, &cfg, 0)).unwrap();
+    assert!(l.values["g_total"].is_finite());
+    cfg.experimental.pose_width = -1;
+    let err = cfg.validate().unwrap_err().to_string();
+    assert!(err.contains("experimental.pose_width"), "{err}");
+}
