@@ -58,15 +58,15 @@ for l in sys.stdin:
     [[ -n "$(ls "$STAGE/tests")" ]] || { echo "gpu-check prepare: no test binaries were built" >&2; exit 1; }
     FRAMES=${GPU_CHECK_FRAMES:-6}
     "$STAGE/bin/repro" synth --out "$STAGE/world" --trajectory kitti --frames "$FRAMES" --size 128x416 --quiet
-    # The check's config: paper-size complete method; no curve, samples or checkpoints in the timing.
-    sed -e 's/^eval_every *=.*/eval_every = 0/' -e 's/^sample_every *=.*/sample_every = 0/' \
-        -e 's/^checkpoint_every *=.*/checkpoint_every = 1000000/' -e 's/^log_every *=.*/log_every = 5/' \
-        -e 's/^device *=.*/device = "cuda"/' configs/complete.toml > "$STAGE/complete-gpu.toml"
+    # No curve, samples or checkpoints in the timing.
+    untimed=(-e 's/^eval_every *=.*/eval_every = 0/' -e 's/^sample_every *=.*/sample_every = 0/'
+             -e 's/^checkpoint_every *=.*/checkpoint_every = 1000000/')
+    # The check's config: paper-size complete method.
+    sed "${untimed[@]}" -e 's/^log_every *=.*/log_every = 5/' -e 's/^device *=.*/device = "cuda"/' \
+        configs/complete.toml > "$STAGE/complete-gpu.toml"
     # The CPU dry run's config: the demo's tiny networks at the stage's 128x416.
-    sed -e 's/^eval_every *=.*/eval_every = 0/' -e 's/^sample_every *=.*/sample_every = 0/' \
-        -e 's/^checkpoint_every *=.*/checkpoint_every = 1000000/' -e 's/^log_every *=.*/log_every = 1/' \
-        -e 's/^height *=.*/height = 128/' -e 's/^width *=.*/width = 416/' \
-        configs/demo.toml > "$STAGE/dry-run-cpu.toml"
+    sed "${untimed[@]}" -e 's/^log_every *=.*/log_every = 1/' -e 's/^height *=.*/height = 128/' \
+        -e 's/^width *=.*/width = 416/' configs/demo.toml > "$STAGE/dry-run-cpu.toml"
     git rev-parse HEAD > "$STAGE/COMMIT" 2>/dev/null || echo unknown > "$STAGE/COMMIT"
     size_kib=$(du -sk "$STAGE" | cut -f1)
     echo "gpu-check prepare: $STAGE is $((size_kib / 1024)) MiB ($(ls "$STAGE/tests" | wc -l) test binaries, $FRAMES frames per sequence, commit $(cut -c1-8 "$STAGE/COMMIT"))"
@@ -135,11 +135,10 @@ for mode in default tf32; do
     run=$OUT/train-$mode
     rm -rf "$run"
     start=$(date +%s)
-    if [[ "$mode" == tf32 ]]; then
-        TORCH_ALLOW_TF32_CUBLAS_OVERRIDE=1 "$REPRO" train --config "$CONFIG" --data "$STAGE/world" --out "$run" --device "$DEVICE" --steps "$STEPS" --quiet > "$run.summary.json" || train_failed=$((train_failed + 1))
-    else
-        "$REPRO" train --config "$CONFIG" --data "$STAGE/world" --out "$run" --device "$DEVICE" --steps "$STEPS" --quiet > "$run.summary.json" || train_failed=$((train_failed + 1))
-    fi
+    tf32=0
+    [[ "$mode" == tf32 ]] && tf32=1
+    TORCH_ALLOW_TF32_CUBLAS_OVERRIDE=$tf32 "$REPRO" train --config "$CONFIG" --data "$STAGE/world" --out "$run" \
+        --device "$DEVICE" --steps "$STEPS" --quiet > "$run.summary.json" || train_failed=$((train_failed + 1))
     echo "train ($mode): $(( $(date +%s) - start )) s wall, start-up included"
 done
 if "$REPRO" eval pose --run "$OUT/train-default" --data "$STAGE/world" --device "$DEVICE" > "$OUT/eval-pose.txt" 2>&1; then

@@ -510,14 +510,19 @@ fn recipe_options_change_their_loss_and_stay_finite() {
     }
 }
 
-/// A copy of the pose net's variable whose name ends with `suffix`.
-fn pose_weight(t: &Trainer, suffix: &str) -> Tensor {
-    let vars = t.nets.generator.pose_vs.variables();
+/// A copy of the variable of `vs` whose name ends with `suffix`.
+fn variable(vs: &tch::nn::VarStore, suffix: &str) -> Tensor {
+    let vars = vs.variables();
     let (_, w) = vars
         .iter()
         .find(|(k, _)| k.ends_with(suffix))
-        .unwrap_or_else(|| panic!("no pose variable *{suffix}"));
+        .unwrap_or_else(|| panic!("no variable *{suffix}"));
     w.copy()
+}
+
+/// A copy of the pose net's variable whose name ends with `suffix`.
+fn pose_weight(t: &Trainer, suffix: &str) -> Tensor {
+    variable(&t.nets.generator.pose_vs, suffix)
 }
 
 /// The `vid2depth` preset computes Vid2Depth's L_3D; the rotation teacher, the rotation scale and the
@@ -1007,14 +1012,7 @@ fn pose_width_widens_only_the_pose_encoder() {
     cfg.experimental.pose_width = 2 * cfg.model.encoder_width;
     cfg.validate().unwrap();
     let mut t = Trainer::new(&cfg, Device::Cpu, None).unwrap();
-    let stem = |vs: &tch::nn::VarStore| {
-        let vars = vs.variables();
-        let (_, w) = vars
-            .iter()
-            .find(|(k, _)| k.ends_with("conv1.weight") && !k.contains("layer"))
-            .expect("a stem convolution");
-        w.size()[0]
-    };
+    let stem = |vs: &tch::nn::VarStore| variable(vs, "encoder.conv1.weight").size()[0];
     assert_eq!(stem(&t.nets.generator.pose_vs), 2 * cfg.model.encoder_width);
     assert_eq!(stem(&t.nets.generator.depth_vs), cfg.model.encoder_width);
     let (l, _) = t.train_step(&world_batch(&root, &cfg, 0)).unwrap();

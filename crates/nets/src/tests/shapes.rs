@@ -804,10 +804,10 @@ fn resflow_net_starts_at_zero_residual_and_learns_a_signed_bounded_one() {
     ));
 }
 
-/// The pose net's evaluation-mode forward (`train = false`, as the trainer's backward pose pass with
-/// its batch norm in evaluation mode) gives the training forward's poses when dropout is off, and a
-/// loss through it has a gradient on the LSTM's weights; on CUDA too, where cuDNN's RNN backward
-/// refuses an evaluation-mode forward unless the LSTM runs in training mode (`BiLstm::forward_t`).
+/// A loss through the pose net's evaluation-mode forward (`train = false`, as the trainer's backward
+/// pose pass with its batch norm in evaluation mode) has a finite, non-zero gradient on the LSTM's
+/// weights, on CPU and on CUDA. Only the CUDA run can fail without `BiLstm::forward_t`'s training-mode
+/// recurrence (cuDNN's RNN backward refuses an evaluation-mode forward); on CPU it passes either way.
 #[test]
 fn pose_lstm_backward_from_an_eval_forward_on_cpu_and_cuda() {
     let mut devices = vec![Device::Cpu];
