@@ -5,6 +5,7 @@
 use clap::{Parser, Subcommand};
 
 mod ablation;
+mod alloc;
 mod data;
 mod device;
 mod eval;
@@ -98,6 +99,9 @@ fn main() {
 }
 
 fn dispatch(cli: Cli) -> anyhow::Result<()> {
+    if !matches!(cli.command, Command::Synth(_)) {
+        let _ = alloc::tune(alloc::Profile::Tensors);
+    }
     match cli.command {
         Command::Info => info(),
         Command::Synth(args) => synth::run(&args),

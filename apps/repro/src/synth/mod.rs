@@ -734,41 +734,10 @@ pub fn generate(cfg: &SynthConfig, out: &Path, progress: bool) -> Result<Manifes
     Ok(manifest)
 }
 
-/// glibc `mallopt` parameters (`malloc.h`).
-#[cfg(all(target_os = "linux", target_env = "gnu"))]
-mod malloc_tuning {
-    use std::os::raw::c_int;
-
-    const M_TRIM_THRESHOLD: c_int = -1;
-    const M_MMAP_THRESHOLD: c_int = -3;
-    /// Blocks up to this size come from the heap, not from a fresh `mmap` (glibc's maximum, 32 MiB).
-    const MMAP_THRESHOLD_BYTES: c_int = 32 << 20;
-    /// Free memory kept at the top of the heap instead of being returned to the kernel (256 MiB).
-    const TRIM_THRESHOLD_BYTES: c_int = 256 << 20;
-
-    unsafe extern "C" {
-        fn mallopt(param: c_int, value: c_int) -> c_int;
-    }
-
-    /// Every frame allocates and frees a few image-sized buffers (0.1-1 MB: render output, fog planes,
-    /// PNG bytes). With glibc's defaults many of them are `mmap`ed and unmapped, or trimmed, each time,
-    /// so every frame pays page faults and zeroing for fresh pages (about 8 % of the CPU time of
-    /// `repro synth`); keeping them in the heap lets the allocator reuse the same pages.
-    pub fn keep_frame_buffers_in_heap() {
-        // SAFETY: `mallopt` only changes allocator tuning parameters; it is called before the
-        // rendering threads start and takes no pointers.
-        unsafe {
-            mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES);
-            mallopt(M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES);
-        }
-    }
-}
-
 /// Entry point of `repro synth`.
 pub fn run(args: &SynthArgs) -> Result<()> {
     let cfg = SynthConfig::from_args(args)?;
-    #[cfg(all(target_os = "linux", target_env = "gnu"))]
-    malloc_tuning::keep_frame_buffers_in_heap();
+    let _ = crate::alloc::tune(crate::alloc::Profile::Frames);
     let start = std::time::Instant::now();
     let manifest = generate(&cfg, &args.out, !args.quiet)?;
     let secs = start.elapsed().as_secs_f64();
