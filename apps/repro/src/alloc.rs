@@ -23,7 +23,8 @@ pub enum Profile {
     Tensors,
 }
 
-/// Applies `profile` to glibc's allocator; call it once, before the threads that allocate start.
+/// Applies `profile` to glibc's allocator; call it once, before the threads that allocate start
+/// (`main`'s `dispatch` does, per command).
 /// Returns whether glibc took every setting (a refused one keeps glibc's default: correct, only
 /// slower). Elsewhere than on Linux with glibc this does nothing and returns `false`.
 pub fn tune(profile: Profile) -> bool {

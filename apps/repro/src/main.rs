@@ -99,9 +99,12 @@ fn main() {
 }
 
 fn dispatch(cli: Cli) -> anyhow::Result<()> {
-    if !matches!(cli.command, Command::Synth(_)) {
-        let _ = alloc::tune(alloc::Profile::Tensors);
-    }
+    // Before any command starts its threads: the renderer's frame buffers or libtorch's tensors.
+    let _ = alloc::tune(if matches!(cli.command, Command::Synth(_)) {
+        alloc::Profile::Frames
+    } else {
+        alloc::Profile::Tensors
+    });
     match cli.command {
         Command::Info => info(),
         Command::Synth(args) => synth::run(&args),

@@ -737,7 +737,6 @@ pub fn generate(cfg: &SynthConfig, out: &Path, progress: bool) -> Result<Manifes
 /// Entry point of `repro synth`.
 pub fn run(args: &SynthArgs) -> Result<()> {
     let cfg = SynthConfig::from_args(args)?;
-    let _ = crate::alloc::tune(crate::alloc::Profile::Frames);
     let start = std::time::Instant::now();
     let manifest = generate(&cfg, &args.out, !args.quiet)?;
     let secs = start.elapsed().as_secs_f64();
