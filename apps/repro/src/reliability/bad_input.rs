@@ -156,6 +156,13 @@ fn bad_input_table() {
             &[],
         ),
         (
+            "optim.ema = 1",
+            "ema",
+            "1.0",
+            "optim.ema must be in [0, 1)",
+            &[],
+        ),
+        (
             "unknown key (good before)",
             "photometric",
             "1.0\nphotometrik = 1.0",

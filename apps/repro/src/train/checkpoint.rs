@@ -237,7 +237,7 @@ const BUFFER_SUFFIXES: [&str; 3] = ["running_mean", "running_var", "num_batches_
 
 /// The parameter count of every network saved in a checkpoint folder, read from the safetensors
 /// headers alone (nothing is loaded): `(net, n)` for each `<net>.safetensors` but the optimiser
-/// states (`adam_*`), in name order, with `n = sum_k prod(shape_k)` over its tensors `k` that are not
+/// states (`adam_*`) and the weight averages (`*_ema`, copies of nets already counted), in name order, with `n = sum_k prod(shape_k)` over its tensors `k` that are not
 /// batch norm's running statistics.
 pub fn parameter_counts(dir: &Path) -> Result<Vec<(String, u64)>> {
     let mut files: Vec<PathBuf> = fs::read_dir(dir)
@@ -245,8 +245,10 @@ pub fn parameter_counts(dir: &Path) -> Result<Vec<(String, u64)>> {
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.extension().is_some_and(|x| x == "safetensors"))
         .filter(|p| {
-            p.file_name()
-                .is_some_and(|n| !n.to_string_lossy().starts_with("adam_"))
+            p.file_stem().is_some_and(|n| {
+                let n = n.to_string_lossy();
+                !n.starts_with("adam_") && !n.ends_with("_ema")
+            })
         })
         .collect();
     files.sort();

@@ -363,6 +363,11 @@ pub struct OptimConfig {
     /// Factor of each decay in `lr_decay_at` (0.1).
     #[serde(default = "default_lr_decay")]
     pub lr_decay: f64,
+    /// Decay `γ` of the Polyak average of the depth and pose nets that is evaluated
+    /// (`w̄ ← γ_t w̄ + (1 - γ_t) w` after each step, `γ_t = min(γ, (1 + t) / (10 + t))`; see
+    /// `train::ema`). 0 = off: the trained weights are evaluated.
+    #[serde(default)]
+    pub ema: f64,
 }
 
 fn default_lr_decay() -> f64 {
@@ -569,8 +574,9 @@ impl TrainConfig {
         const UNIT_CLOSED: Range = (|v| (0.0..=1.0).contains(&v), "in [0, 1]");
         const UNIT_LEFT_OPEN: Range = (|v| v > 0.0 && v <= 1.0, "in (0, 1]");
         let f = &self.flow;
-        let checks: [(&str, f64, Range); 35] = [
+        let checks: [(&str, f64, Range); 36] = [
             ("optim.lr", o.lr, POSITIVE),
+            ("optim.ema", o.ema, UNIT_OPEN),
             ("optim.disc_lr", o.disc_lr, POSITIVE),
             ("optim.beta1", o.beta1, UNIT_OPEN),
             ("optim.beta2", o.beta2, UNIT_OPEN),

@@ -9,6 +9,7 @@ pub mod config;
 pub mod curve;
 pub mod cycle;
 pub mod data;
+pub mod ema;
 pub mod extras;
 pub mod flow;
 pub mod half;
@@ -82,6 +83,8 @@ pub struct Trainer {
     pub step: u64,
     /// Module-call counters (tests).
     pub calls: ModuleCalls,
+    /// The averaged depth and pose nets (`[optim] ema > 0`).
+    pub ema: Option<ema::Ema>,
 }
 
 fn adam_params(cfg: &TrainConfig, lr: f64) -> AdamParams {
@@ -120,6 +123,7 @@ impl Trainer {
             cfg.optim.disc_lr,
         )?;
         let adam_f = optional(nets.flow.as_ref().map(|(vs, _)| vs), FLOW, cfg.flow.lr)?;
+        let ema = ema::Ema::new(cfg, &nets.generator)?;
         let mut trainer = Self {
             cfg: cfg.clone(),
             nets,
@@ -128,6 +132,7 @@ impl Trainer {
             adam_f,
             step: 0,
             calls: ModuleCalls::default(),
+            ema,
         };
         trainer.sync_rotation_gate()?;
         Ok(trainer)
@@ -186,7 +191,17 @@ impl Trainer {
         }
         self.step += 1;
         self.sync_rotation_gate()?;
+        if let Some(ema) = self.ema.as_mut() {
+            ema.update(&self.nets.generator, self.step - 1)
+                .context("the weight average ([optim] ema)")?;
+        }
         Ok(out)
+    }
+
+    /// The depth and pose nets that are evaluated: the averages with `[optim] ema`, else the
+    /// trained ones.
+    pub fn evaluated(&self) -> &model::InferenceNets {
+        self.ema.as_ref().map_or(&self.nets.generator, |e| &e.nets)
     }
 
     /// Sets the pose net's rotation gate for the next step (`[recipe] rotation_warmup`), so the
@@ -225,7 +240,11 @@ impl Trainer {
             d: self.adam_d.as_ref(),
             f: self.adam_f.as_ref(),
         };
-        checkpoint::save(ckpt_root, &state, &self.nets.all_stores(), &adam)
+        let mut stores = self.nets.all_stores();
+        if let Some(e) = &self.ema {
+            stores.extend(e.stores());
+        }
+        checkpoint::save(ckpt_root, &state, &stores, &adam)
     }
 
     /// Restores the latest checkpoint under `ckpt_root`; returns its step, or `None` when there is none.
@@ -242,6 +261,9 @@ impl Trainer {
             );
         }
         self.nets.load_checkpoint(&dir)?;
+        if let Some(e) = self.ema.as_mut() {
+            e.load(&dir, &self.nets.generator)?;
+        }
         checkpoint::load_adam(&dir, "g", &state.adam_g, &mut self.adam_g)?;
         if let (Some(a), Some(s)) = (self.adam_d.as_mut(), state.adam_d.as_ref()) {
             checkpoint::load_adam(&dir, "d", s, a)?;
@@ -384,7 +406,7 @@ impl Curve {
             return Ok(());
         }
         let t = Instant::now();
-        let p = self.data.score(&trainer.cfg, &trainer.nets.generator)?;
+        let p = self.data.score(&trainer.cfg, trainer.evaluated())?;
         log.write(&curve::point_entry(step, &p, t.elapsed().as_secs_f64()))
     }
 }

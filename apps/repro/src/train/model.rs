@@ -246,9 +246,22 @@ impl InferenceNets {
         })
     }
 
-    /// Loads the depth and pose files of a checkpoint folder (only these two: the test-time path
-    /// needs no clear-image net, discriminator or VGG).
+    /// Loads the depth and pose nets of a checkpoint folder for evaluation: their weight averages
+    /// (`depth_ema`, `pose_ema`, written with `[optim] ema`) where the folder has them, else the
+    /// trained `depth` and `pose` (only these: the test-time path needs no clear-image net,
+    /// discriminator or VGG).
     pub fn load_checkpoint(&mut self, dir: &Path) -> Result<()> {
+        use super::ema::{DEPTH_EMA, POSE_EMA};
+        if dir.join(format!("{DEPTH_EMA}.safetensors")).is_file() {
+            super::checkpoint::load_net(dir, DEPTH_EMA, &mut self.depth_vs)?;
+            super::checkpoint::load_net(dir, POSE_EMA, &mut self.pose_vs)?;
+            return Ok(());
+        }
+        self.load_trained(dir)
+    }
+
+    /// Loads the trained depth and pose nets of a checkpoint folder (`--resume`).
+    pub fn load_trained(&mut self, dir: &Path) -> Result<()> {
         super::checkpoint::load_net(dir, DEPTH, &mut self.depth_vs)?;
         super::checkpoint::load_net(dir, POSE, &mut self.pose_vs)?;
         Ok(())
@@ -389,7 +402,7 @@ impl Networks {
 
     /// Loads every network of a checkpoint folder.
     pub fn load_checkpoint(&mut self, dir: &Path) -> Result<()> {
-        self.generator.load_checkpoint(dir)?;
+        self.generator.load_trained(dir)?;
         if let Some((vs, _)) = &mut self.clear {
             super::checkpoint::load_net(dir, CLEAR, vs)?;
         }

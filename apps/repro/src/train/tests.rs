@@ -1021,3 +1021,78 @@ fn pose_width_widens_only_the_pose_encoder() {
     let err = cfg.validate().unwrap_err().to_string();
     assert!(err.contains("experimental.pose_width"), "{err}");
 }
+
+/// `[optim] ema`: after every step each float variable of depth and pose (batch norm's running
+/// statistics included) is `γ_t w̄ + (1 - γ_t) w` of the previous average and the new weights, with
+/// `γ_t = min(γ, (1 + t) / (10 + t))`; integer buffers equal the trained ones. A checkpoint carries the
+/// averages, evaluation loads them and `--resume` restores both the trained weights and the averages,
+/// so the next step's averages match an uninterrupted run's.
+#[test]
+fn weight_average_follows_its_update_and_survives_a_checkpoint() {
+    let _guard = rng_lock();
+    let dir = tempfile::tempdir().unwrap();
+    let root = world(dir.path());
+    let mut cfg = tiny("baseline");
+    cfg.optim.ema = 0.9;
+    let mut ds = SnippetDataset::open(&cfg, &root).unwrap();
+    let batches: Vec<Batch> = (0..3).map(|s| ds.batch(s).unwrap()).collect();
+    let mut t = Trainer::new(&cfg, Device::Cpu, None).unwrap();
+    let stores = |n: &super::model::InferenceNets| {
+        all_variables(&[("depth", &n.depth_vs), ("pose", &n.pose_vs)])
+    };
+    assert!(changed(&stores(&t.nets.generator), &stores(t.evaluated())).is_empty());
+    let mut last = None;
+    for (step, b) in batches[..2].iter().enumerate() {
+        let before = stores(t.evaluated());
+        last = Some(t.train_step(b).unwrap().0);
+        let (trained, avg) = (stores(&t.nets.generator), stores(t.evaluated()));
+        let g = t.ema.as_ref().unwrap().decay_at(step as u64);
+        assert_eq!(g, 0.9f64.min((1.0 + step as f64) / (10.0 + step as f64)));
+        let mut floats = 0;
+        for (k, a) in &avg {
+            let want = if a.is_floating_point() {
+                floats += 1;
+                &before[k] * g + &trained[k] * (1.0 - g)
+            } else {
+                trained[k].shallow_clone()
+            };
+            let err = (a - &want).abs().max().double_value(&[]);
+            assert!(err <= 1e-6, "step {step}: {k} off by {err}");
+        }
+        assert!(floats > 100, "{floats} float variables");
+        // The average lags the trained weights.
+        assert!(
+            changed(&trained, &avg)
+                .iter()
+                .any(|k| k.contains("encoder"))
+        );
+    }
+    let ckpt = dir.path().join("ckpt");
+    let saved = t.save(&ckpt, last.as_ref().unwrap()).unwrap();
+    for f in ["depth_ema", "pose_ema", "depth", "pose"] {
+        assert!(saved.join(format!("{f}.safetensors")).is_file(), "{f}");
+    }
+    let counts = super::checkpoint::parameter_counts(&saved).unwrap();
+    assert!(
+        counts.iter().all(|(n, _)| !n.ends_with("_ema")),
+        "{counts:?}"
+    );
+    // Evaluation reads the averages.
+    let mut eval = super::model::InferenceNets::new(&cfg, Device::Cpu).unwrap();
+    eval.load_checkpoint(&saved).unwrap();
+    assert!(changed(&stores(t.evaluated()), &stores(&eval)).is_empty());
+    // Resume restores the trained weights and the averages; the next step matches.
+    t.train_step(&batches[2]).unwrap();
+    let mut r = Trainer::new(&cfg, Device::Cpu, None).unwrap();
+    assert_eq!(r.resume(&ckpt).unwrap(), Some(2));
+    r.train_step(&batches[2]).unwrap();
+    for (a, b) in [
+        (stores(&t.nets.generator), stores(&r.nets.generator)),
+        (stores(t.evaluated()), stores(r.evaluated())),
+    ] {
+        for (k, v) in &a {
+            let err = (v - &b[k]).abs().max().double_value(&[]);
+            assert!(err <= 1e-5, "{k}: resumed off by {err}");
+        }
+    }
+}
