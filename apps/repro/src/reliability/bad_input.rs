@@ -90,7 +90,7 @@ fn bad_input_table() {
     let ds = |p: &Path| p.display().to_string();
     // --- train: every config error fails in validation, before OUT is created
     let mut cases = Vec::new();
-    let train_cases: [(&'static str, &str, &str, &str, &[&'static str]); 11] = [
+    let train_cases: [(&'static str, &str, &str, &str, &[&'static str]); 12] = [
         (
             "optim.lr = nan",
             "lr",
@@ -486,7 +486,7 @@ fn bad_input_table() {
             }
         });
     }
-    assert_eq!(n, 29, "rows of the table (docs/RELIABILITY.md counts them)");
+    assert_eq!(n, 30, "rows of the table (docs/RELIABILITY.md counts them)");
 
     // --- the good paths these refusals must not break, and the repeated-run refusals
     let ok = run(
