@@ -237,8 +237,9 @@ const BUFFER_SUFFIXES: [&str; 3] = ["running_mean", "running_var", "num_batches_
 
 /// The parameter count of every network saved in a checkpoint folder, read from the safetensors
 /// headers alone (nothing is loaded): `(net, n)` for each `<net>.safetensors` but the optimiser
-/// states (`adam_*`) and the weight averages (`*_ema`, copies of nets already counted), in name order, with `n = sum_k prod(shape_k)` over its tensors `k` that are not
-/// batch norm's running statistics.
+/// states (`adam_*`) and the weight averages (`*_ema`, copies of nets already counted), in name
+/// order, with `n = sum_k prod(shape_k)` over its tensors `k` that are not batch norm's running
+/// statistics.
 pub fn parameter_counts(dir: &Path) -> Result<Vec<(String, u64)>> {
     let mut files: Vec<PathBuf> = fs::read_dir(dir)
         .with_context(|| format!("listing {}", dir.display()))?

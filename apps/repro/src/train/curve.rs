@@ -160,8 +160,7 @@ impl CurveData {
     pub fn score(&self, cfg: &TrainConfig, nets: &InferenceNets) -> Result<CurvePoint> {
         let device = nets.depth_vs.device();
         let mut copy = InferenceNets::new(cfg, device)?;
-        copy.depth_vs.copy(&nets.depth_vs)?;
-        copy.pose_vs.copy(&nets.pose_vs)?;
+        copy.copy_weights(nets)?;
         let model = Model {
             cfg: cfg.clone(),
             nets: copy,

@@ -6,11 +6,15 @@
 //! `ExponentialMovingAverage` with `num_updates`, so the first steps' weights do not linger); integer
 //! buffers are copied. `w̄` starts as the initial weights. The learning curve, `repro eval`, the
 //! report and `repro export` read the averages (`depth_ema`, `pose_ema` in a checkpoint); training
-//! and `--resume` use the trained weights.
+//! and `--resume` use the trained weights. The pose net's rotation gate is not averaged or kept:
+//! evaluation scores fresh nets built from the stores (`curve::CurveData::score`, `eval::Model::open`).
+
+use std::path::Path;
 
 use anyhow::{Context, Result};
 use tch::nn::VarStore;
 
+use super::checkpoint::load_net;
 use super::config::TrainConfig;
 use super::model::InferenceNets;
 
@@ -27,6 +31,17 @@ pub struct Ema {
     pub nets: InferenceNets,
 }
 
+/// Whether checkpoint folder `dir` holds weight averages.
+pub fn saved_in(dir: &Path) -> bool {
+    dir.join(format!("{DEPTH_EMA}.safetensors")).is_file()
+}
+
+/// Loads the weight averages of checkpoint folder `dir` into `nets`.
+pub fn load_averages(dir: &Path, nets: &mut InferenceNets) -> Result<()> {
+    load_net(dir, DEPTH_EMA, &mut nets.depth_vs)?;
+    load_net(dir, POSE_EMA, &mut nets.pose_vs)
+}
+
 impl Ema {
     /// `None` when `[optim] ema` is 0, else averages that start as `src`'s weights.
     pub fn new(cfg: &TrainConfig, src: &InferenceNets) -> Result<Option<Self>> {
@@ -34,9 +49,7 @@ impl Ema {
             return Ok(None);
         }
         let mut nets = InferenceNets::new(cfg, src.depth_vs.device())?;
-        nets.depth_vs.copy(&src.depth_vs)?;
-        nets.pose_vs.copy(&src.pose_vs)?;
-        nets.pose.set_rotation_gate(src.pose.rotation_gate())?;
+        nets.copy_weights(src)?;
         Ok(Some(Self {
             decay: cfg.optim.ema,
             nets,
@@ -55,32 +68,21 @@ impl Ema {
         tch::no_grad(|| -> Result<()> {
             blend(&self.nets.depth_vs, &src.depth_vs, w).context("depth net")?;
             blend(&self.nets.pose_vs, &src.pose_vs, w).context("pose net")
-        })?;
-        self.nets
-            .pose
-            .set_rotation_gate(src.pose.rotation_gate())
-            .context("the averaged pose net's rotation gate")
+        })
     }
 
     /// Restores the averages of checkpoint folder `dir` on `--resume`; a checkpoint written without
     /// `[optim] ema` has none, and the averages then restart from the trained nets `src` (said on
     /// stderr).
-    pub fn load(&mut self, dir: &std::path::Path, src: &InferenceNets) -> Result<()> {
-        if !dir.join(format!("{DEPTH_EMA}.safetensors")).is_file() {
-            eprintln!(
-                "repro train: {} holds no weight average; [optim] ema starts from its trained weights",
-                dir.display()
-            );
-            self.nets.depth_vs.copy(&src.depth_vs)?;
-            self.nets.pose_vs.copy(&src.pose_vs)?;
-        } else {
-            super::checkpoint::load_net(dir, DEPTH_EMA, &mut self.nets.depth_vs)?;
-            super::checkpoint::load_net(dir, POSE_EMA, &mut self.nets.pose_vs)?;
+    pub fn load(&mut self, dir: &Path, src: &InferenceNets) -> Result<()> {
+        if saved_in(dir) {
+            return load_averages(dir, &mut self.nets);
         }
-        self.nets
-            .pose
-            .set_rotation_gate(src.pose.rotation_gate())
-            .context("the averaged pose net's rotation gate")
+        eprintln!(
+            "repro train: {} holds no weight average; [optim] ema starts from its trained weights",
+            dir.display()
+        );
+        self.nets.copy_weights(src)
     }
 
     /// The averaged stores under their checkpoint names.

@@ -251,13 +251,18 @@ impl InferenceNets {
     /// trained `depth` and `pose` (only these: the test-time path needs no clear-image net,
     /// discriminator or VGG).
     pub fn load_checkpoint(&mut self, dir: &Path) -> Result<()> {
-        use super::ema::{DEPTH_EMA, POSE_EMA};
-        if dir.join(format!("{DEPTH_EMA}.safetensors")).is_file() {
-            super::checkpoint::load_net(dir, DEPTH_EMA, &mut self.depth_vs)?;
-            super::checkpoint::load_net(dir, POSE_EMA, &mut self.pose_vs)?;
-            return Ok(());
+        if super::ema::saved_in(dir) {
+            return super::ema::load_averages(dir, self);
         }
         self.load_trained(dir)
+    }
+
+    /// Copies the depth and pose weights (batch norm's statistics included) of `src`, a net of the
+    /// same config, into these nets.
+    pub fn copy_weights(&mut self, src: &InferenceNets) -> Result<()> {
+        self.depth_vs.copy(&src.depth_vs)?;
+        self.pose_vs.copy(&src.pose_vs)?;
+        Ok(())
     }
 
     /// Loads the trained depth and pose nets of a checkpoint folder (`--resume`).
