@@ -50,7 +50,7 @@ pub use camera::{
     MIN_PROJECTED_DEPTH, Projection, backproject, pixel_grid, pixel_to_grid, project,
 };
 pub use depth::{
-    MAX_DEPTH, MIN_DEPTH, MeanOver, depth_to_disp, disp_to_depth, mean_normalised_depth,
+    MAX_DEPTH, MIN_DEPTH, MeanOver, Window, depth_to_disp, disp_to_depth, mean_normalised_depth,
 };
 pub use error::{Result, WarpError};
 pub use flow::{end_point_error, flow_warp, rigid_flow};

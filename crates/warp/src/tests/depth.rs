@@ -3,7 +3,8 @@ use tch::{Device, Kind, Tensor};
 
 use super::{max_abs_diff, t64, values};
 use crate::{
-    MAX_DEPTH, MIN_DEPTH, MeanOver, WarpError, depth_to_disp, disp_to_depth, mean_normalised_depth,
+    MAX_DEPTH, MIN_DEPTH, MeanOver, WarpError, Window, depth_to_disp, disp_to_depth,
+    mean_normalised_depth,
 };
 
 #[test]
@@ -103,6 +104,95 @@ fn mean_normalised_depth_known_answer_and_errors() {
     ));
 }
 
+#[test]
+fn window_mean_known_answer_pixels_and_errors() {
+    // The road window of a 64x192 frame: rows 48..64, columns 48..144; of 4x4: row 3, columns 1..3.
+    assert_eq!(Window::ROAD.pixels(64, 192).unwrap(), (48, 16, 48, 96));
+    assert_eq!(Window::ROAD.pixels(4, 4).unwrap(), (3, 1, 1, 2));
+    // A window thinner than a pixel still holds one row and one column.
+    let thin = Window {
+        top: 0.5,
+        bottom: 0.5001,
+        left: 0.0,
+        right: 0.001,
+    };
+    assert_eq!(thin.pixels(10, 10).unwrap(), (5, 1, 0, 1));
+    for bad in [
+        Window {
+            top: 0.6,
+            bottom: 0.5,
+            ..Window::ROAD
+        },
+        Window {
+            top: -0.1,
+            ..Window::ROAD
+        },
+        Window {
+            right: 1.5,
+            ..Window::ROAD
+        },
+        Window {
+            left: f64::NAN,
+            ..Window::ROAD
+        },
+    ] {
+        assert!(
+            matches!(bad.pixels(8, 8), Err(WarpError::InvalidValue { .. })),
+            "{bad:?}"
+        );
+    }
+    // Four 4x4 images in two groups of two: each group's mean is over row 3, columns 1..3 of its
+    // two images (four pixels), computed here by hand from x = 0.01 + 9.99 s.
+    let s: Vec<f64> = (0..64).map(|i| ((i * 37) % 64) as f64 / 63.0).collect();
+    let x: Vec<f64> = s.iter().map(|v| 0.01 + (10.0 - 0.01) * v).collect();
+    let over = MeanOver::GroupsWindow {
+        n: 2,
+        window: Window::ROAD,
+    };
+    let got = values(
+        &mean_normalised_depth(&t64(&s, &[4, 1, 4, 4]), MIN_DEPTH, MAX_DEPTH, 2.0, over).unwrap(),
+    );
+    for g in 0..2 {
+        let mut sum = 0.0;
+        for img in 2 * g..2 * g + 2 {
+            for col in 1..3 {
+                sum += x[img * 16 + 3 * 4 + col];
+            }
+        }
+        let m = sum / 4.0;
+        for i in 32 * g..32 * g + 32 {
+            assert!(
+                (got[i] - 2.0 * m / x[i]).abs() < 1e-9 * got[i].abs().max(1.0),
+                "{i}: {}",
+                got[i]
+            );
+        }
+    }
+    // A batch that is not whole groups, and a bad window, are refused.
+    let odd = MeanOver::GroupsWindow {
+        n: 3,
+        window: Window::ROAD,
+    };
+    assert!(matches!(
+        mean_normalised_depth(&t64(&s, &[4, 1, 4, 4]), MIN_DEPTH, MAX_DEPTH, 2.0, odd),
+        Err(WarpError::Shape { arg: "disp", .. })
+    ));
+    let bad = MeanOver::GroupsWindow {
+        n: 2,
+        window: Window {
+            top: 1.0,
+            ..Window::ROAD
+        },
+    };
+    assert!(matches!(
+        mean_normalised_depth(&t64(&s, &[4, 1, 4, 4]), MIN_DEPTH, MAX_DEPTH, 2.0, bad),
+        Err(WarpError::InvalidValue {
+            arg: "window.top",
+            ..
+        })
+    ));
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(32))]
 
@@ -129,13 +219,19 @@ proptest! {
         let (lo, hi) = (1.0 / MAX_DEPTH, 1.0 / MIN_DEPTH);
         let scaled: Vec<f64> = s.iter().map(|v| ((lo + (hi - lo) * v) * k - lo) / (hi - lo)).collect();
         let harmonic = |d: &[f64]| d.len() as f64 / d.iter().map(|v| 1.0 / v).sum::<f64>();
-        for over in [MeanOver::Image, MeanOver::Batch, MeanOver::Groups(1), MeanOver::Groups(2)] {
+        // The road window of a 2x3 image is its second row (columns 0..3).
+        let road = MeanOver::GroupsWindow { n: 2, window: Window::ROAD };
+        for over in [MeanOver::Image, MeanOver::Batch, MeanOver::Groups(1), MeanOver::Groups(2), road] {
             let run = |s: &[f64]| values(&mean_normalised_depth(&t64(s, &[2, 1, 2, 3]), MIN_DEPTH, MAX_DEPTH, c, over).unwrap());
             let d = run(&s);
             match over {
                 MeanOver::Image | MeanOver::Groups(1) => for img in d.chunks(6) {
                     prop_assert!((harmonic(img) - c).abs() < 1e-9 * c);
                 },
+                MeanOver::GroupsWindow { .. } => {
+                    let window: Vec<f64> = d.chunks(3).skip(1).step_by(2).flatten().copied().collect();
+                    prop_assert!((harmonic(&window) - c).abs() < 1e-9 * c);
+                }
                 _ => prop_assert!((harmonic(&d) - c).abs() < 1e-9 * c),
             }
             let d2 = run(&scaled);
