@@ -92,6 +92,27 @@ impl Model {
         })
     }
 
+    /// The learned depth level `l` (N, 1) of frames (N, 3, H, W) (`None` unless `[recipe]
+    /// depth_unit = "learned"`).
+    pub fn depth_levels(&self, frames: &Tensor) -> Result<Option<Tensor>> {
+        let Some(head) = &self.nets.level else {
+            return Ok(None);
+        };
+        tch::no_grad(|| {
+            let mut out = Vec::new();
+            let n = frames.size()[0];
+            let mut i = 0;
+            while i < n {
+                let len = (DEPTH_CHUNK as i64).min(n - i);
+                let x = frames.narrow(0, i, len).to_device(self.device);
+                let deepest = self.nets.depth.deepest_features(&x)?;
+                out.push(head.forward(&deepest).to_device(Device::Cpu));
+                i += len;
+            }
+            Ok(Some(Tensor::cat(&out, 0)))
+        })
+    }
+
     /// Relative motions `T_{i+1<-i}` (maps points of frame i to frame i+1) of windows of
     /// `length` frames starting at each of `starts`, from `frames` (N, 3, H, W).
     pub fn window_motions(
@@ -526,7 +547,12 @@ fn refined_windows(
         h,
         w,
     )?;
-    let depth = refine::unit_depths(&model.depth(frames)?, &model.cfg.recipe, lw)?;
+    let depth = refine::unit_depths(
+        &model.depth(frames)?,
+        model.depth_levels(frames)?.as_ref(),
+        &model.cfg.recipe,
+        lw,
+    )?;
     let n = frames.size()[0] as usize;
     let pairs: Vec<(usize, Matrix4<f64>)> = (0..n - 1)
         .map(|j| {

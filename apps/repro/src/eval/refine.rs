@@ -62,29 +62,54 @@ impl RefineOptions {
 /// (N, 1, H, W) of every frame: in the unit the pose network was trained in, so that its motions are
 /// a good start. `Bounded`: `depth` itself. `Image`: `mean_depth * m_i * depth` with `m_i` the mean
 /// inverse depth of frame i. `Snippet` and `Batch`: `m` the mean inverse depth over frames
-/// `i .. i + window` (the test-time window of the pose network).
-pub fn unit_depths(depth: &Tensor, recipe: &RecipeConfig, window: usize) -> Result<Tensor> {
-    let n = depth.size()[0];
-    let inv_mean = depth
+/// `i .. i + window` (the test-time window of the pose network); `Road` the same over each frame's
+/// road window ([`fogvo_warp::Window::ROAD`]). `Learned`: the snippet unit times `exp` of the
+/// window's mean learned level `level` (N, 1) (a unit as in training, where the level of a snippet
+/// is the mean over its frames).
+pub fn unit_depths(
+    depth: &Tensor,
+    level: Option<&Tensor>,
+    recipe: &RecipeConfig,
+    window: usize,
+) -> Result<Tensor> {
+    let s = depth.size();
+    let n = s[0];
+    // The road unit takes its mean over the road window of each frame, the others over the frame.
+    let region = match recipe.depth_unit {
+        DepthUnit::Road => {
+            let (r0, rows, c0, cols) = fogvo_warp::Window::ROAD.pixels(s[2], s[3])?;
+            depth.narrow(2, r0, rows).narrow(3, c0, cols)
+        }
+        _ => depth.shallow_clone(),
+    };
+    let inv_mean = region
         .reciprocal()
         .mean_dim(Some(&[1i64, 2, 3][..]), true, Kind::Float);
+    // The mean of each frame's value (N, 1, ..) over frames i .. i + window.
+    let window_mean = |x: &Tensor| -> Result<Tensor> {
+        let v: Vec<f32> = Vec::<f32>::try_from(&x.to_kind(Kind::Float).view([-1]))?;
+        let w = window.max(1);
+        let means: Vec<f32> = (0..n as usize)
+            .map(|i| {
+                let s = i.min(v.len().saturating_sub(w));
+                let e = (s + w).min(v.len());
+                v[s..e].iter().sum::<f32>() / (e - s) as f32
+            })
+            .collect();
+        Ok(Tensor::from_slice(&means).view([n, 1, 1, 1]))
+    };
     let m = match recipe.depth_unit {
         DepthUnit::Bounded => return Ok(depth.shallow_clone()),
         DepthUnit::Image => inv_mean,
-        DepthUnit::Snippet | DepthUnit::Batch => {
-            let v: Vec<f32> = Vec::<f32>::try_from(&inv_mean.view([-1]))?;
-            let w = window.max(1);
-            let means: Vec<f32> = (0..n as usize)
-                .map(|i| {
-                    let s = i.min(v.len().saturating_sub(w));
-                    let e = (s + w).min(v.len());
-                    v[s..e].iter().sum::<f32>() / (e - s) as f32
-                })
-                .collect();
-            Tensor::from_slice(&means).view([n, 1, 1, 1])
+        DepthUnit::Snippet | DepthUnit::Batch | DepthUnit::Road | DepthUnit::Learned => {
+            window_mean(&inv_mean)?
         }
     };
-    Ok(depth * m * recipe.mean_depth)
+    let unit = depth * m * recipe.mean_depth;
+    Ok(match (recipe.depth_unit, level) {
+        (DepthUnit::Learned, Some(l)) => unit * window_mean(l)?.exp(),
+        _ => unit,
+    })
 }
 
 /// Refines the rotations of motions `T_{i+1<-i}` of pairs `(i, i+1)`: `pairs[k] = (i, T0)`. `frames` (N, 3, H, W) in

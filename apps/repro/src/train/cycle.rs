@@ -694,6 +694,8 @@ struct ForwardPass {
     /// The snippets' frames flattened (B L, 3, H, W), the depth net's input.
     flat: Tensor,
     depth_out: DepthOutput,
+    /// The learned depth level of every frame, (B L, 1) (`depth_unit = "learned"`).
+    level: Option<Tensor>,
     /// What the pose net reads beside the frames (`[experimental] pose_depth_features`), (B, L, 1,
     /// H, W); the backward pose pass reuses it.
     pose_depth: Option<Tensor>,
@@ -730,7 +732,14 @@ fn forward_pass(cfg: &TrainConfig, nets: &Networks, batch: &Batch) -> Result<For
         .context("pose network (forward half)")?;
     let p_f = pose_f.poses.reshape([b * (l - 1), 6]);
     let t_pairs = se3::pose_vec_to_matrix(&p_f)?.view([b, l - 1, 4, 4]);
-    let levels = levels::build(cfg, batch, &depth_out.disparities, &pose_f.masks)?;
+    let level = nets.generator.depth_level(&depth_out.deepest);
+    let levels = levels::build(
+        cfg,
+        batch,
+        &depth_out.disparities,
+        level.as_ref(),
+        &pose_f.masks,
+    )?;
     let arr = Arrangement::new(cfg.recipe.target, l);
     let half = forward_half(cfg, &arr, &levels, &t_pairs)?;
     Ok(ForwardPass {
@@ -740,6 +749,7 @@ fn forward_pass(cfg: &TrainConfig, nets: &Networks, batch: &Batch) -> Result<For
         w,
         flat,
         depth_out,
+        level,
         pose_depth,
         pose_f,
         p_f,
@@ -777,6 +787,13 @@ impl ForwardPass {
             d.insert("auto_masked".to_string(), a);
         }
         disparity_diagnostics(&self.depth_out.disparities, &mut d);
+        if let Some(l) = &self.level {
+            d.insert(
+                "depth_level".to_string(),
+                l.mean(l.kind()).double_value(&[]),
+            );
+            d.insert("depth_level_std".to_string(), l.std(true).double_value(&[]));
+        }
         pose_diagnostics("fwd", &self.p_f, &mut d);
         d
     }

@@ -59,10 +59,15 @@ pub fn flow_forward(
     let arr = Arrangement::new(cfg.recipe.target, l);
     let rigid = tch::no_grad(|| -> Result<Vec<(Tensor, Tensor, Tensor)>> {
         let g = &nets.generator;
+        let flat = batch.frames.reshape([b * l, 3, h, w]);
         let disparities = g
             .depth
-            .disparities(&batch.frames.reshape([b * l, 3, h, w]))
+            .disparities(&flat)
             .context("depth network (frozen)")?;
+        let level = match &g.level {
+            Some(head) => Some(head.forward(&g.depth.deepest_features(&flat)?)),
+            None => None,
+        };
         let poses = g
             .poses(cfg, &batch.frames, Some(&disparities[0]), false, false)
             .context("pose network (frozen)")?
@@ -70,7 +75,7 @@ pub fn flow_forward(
             .reshape([b * (l - 1), 6]);
         let t_pairs = se3::pose_vec_to_matrix(&poses)?.view([b, l - 1, 4, 4]);
         let transforms = source_transforms(&arr, &t_pairs)?;
-        let levels = levels::build(cfg, batch, &disparities, &[])?;
+        let levels = levels::build(cfg, batch, &disparities, level.as_ref(), &[])?;
         levels
             .iter()
             .map(|lv| {

@@ -28,6 +28,8 @@ pub struct Level {
     masks: Option<Tensor>,
     /// The right camera's frames at the loss size, (B, L, 3, h, w), of a stereo batch.
     right: Option<Tensor>,
+    /// `exp` of each snippet's mean learned depth level, (B, 1, 1, 1, 1) (`depth_unit = "learned"`).
+    level_scale: Option<Tensor>,
 }
 
 impl Level {
@@ -80,9 +82,16 @@ impl Level {
     pub fn depth(&self, first: i64, count: i64, recipe: &RecipeConfig) -> Result<Tensor> {
         let (b, l, h, w) = self.dims();
         let frames = |t: &Tensor| t.narrow(1, first, count).reshape([b * count, 1, h, w]);
-        if let Some(fogvo_warp::MeanOver::Groups(_)) = recipe.mean_over(l as usize) {
-            let depth = recipe.warp_depth(&self.disp.reshape([b * l, 1, h, w]), l)?;
-            return Ok(frames(&depth.view([b, l, 1, h, w])));
+        if let Some(fogvo_warp::MeanOver::Groups(_) | fogvo_warp::MeanOver::GroupsWindow { .. }) =
+            recipe.mean_over(l as usize)
+        {
+            let depth = recipe
+                .warp_depth(&self.disp.reshape([b * l, 1, h, w]), l)?
+                .view([b, l, 1, h, w]);
+            return Ok(frames(&match &self.level_scale {
+                Some(scale) => depth * scale,
+                None => depth,
+            }));
         }
         recipe.warp_depth(&frames(&self.disp), l)
     }
@@ -105,17 +114,25 @@ fn at_loss_size(
 }
 
 /// Builds every scale of `batch` from the depth module's `disparities` (scale 0..S-1, each
-/// (B L, 1, h_s, w_s)) and the forward pose pass's `masks` (each (B, L-1, h_s, w_s); empty without
+/// (B L, 1, h_s, w_s)), the learned depth `level` of every frame ((B L, 1), `depth_unit =
+/// "learned"`) and the forward pose pass's `masks` (each (B, L-1, h_s, w_s); empty without
 /// explainability masks). Each frame is downsampled once per scale (twice when the loss size is
 /// the input's).
 pub fn build(
     cfg: &TrainConfig,
     batch: &Batch,
     disparities: &[Tensor],
+    level: Option<&Tensor>,
     masks: &[Tensor],
 ) -> Result<Vec<Level>> {
     let size = batch.frames.size();
     let (b, l, h, w) = (size[0], size[1], size[3], size[4]);
+    let level_scale = level.map(|v| {
+        v.view([b, l])
+            .mean_dim(1, true, v.kind())
+            .exp()
+            .view([b, 1, 1, 1, 1])
+    });
     let flat = batch.frames.reshape([b * l, 3, h, w]);
     let right_flat = batch
         .right_frames
@@ -153,6 +170,7 @@ pub fn build(
             disp_native: disp_native.shallow_clone(),
             masks,
             right,
+            level_scale: level_scale.as_ref().map(|s| s.shallow_clone()),
         });
     }
     Ok(levels)

@@ -49,6 +49,8 @@ pub struct DepthOutput {
     pub transmissions: Option<Vec<Tensor>>,
     /// The encoder's first feature map (N, C, H/2, W/2) (Zhan et al.'s feature reconstruction).
     pub features: Tensor,
+    /// The encoder's deepest feature map (N, C5, H/32, W/32) (the learned depth level).
+    pub deepest: Tensor,
 }
 
 impl DepthModule {
@@ -56,32 +58,45 @@ impl DepthModule {
     pub fn forward_t(&self, images: &Tensor, train: bool) -> Result<DepthOutput> {
         Ok(match self {
             DepthModule::Plain(n) => {
-                let (disparities, mut features) = n.forward_with_features_t(images, train)?;
+                let (disparities, features) = n.forward_with_features_t(images, train)?;
+                let (features, deepest) = first_and_deepest(features)?;
                 DepthOutput {
                     disparities,
                     transmissions: None,
-                    features: features.swap_remove(0),
+                    features,
+                    deepest,
                 }
             }
             DepthModule::MultiTask(n) => {
-                let (o, mut features) = n.forward_with_features_t(images, train)?;
+                let (o, features) = n.forward_with_features_t(images, train)?;
+                let (features, deepest) = first_and_deepest(features)?;
                 DepthOutput {
                     disparities: o.disparities,
                     transmissions: Some(o.transmissions),
-                    features: features.swap_remove(0),
+                    features,
+                    deepest,
                 }
             }
+        })
+    }
+
+    /// The encoder's five feature maps of `images`, without the decoders.
+    fn encoder_features(&self, images: &Tensor, train: bool) -> Result<Vec<Tensor>> {
+        Ok(match self {
+            DepthModule::Plain(n) => n.encoder().forward_t(images, train)?,
+            DepthModule::MultiTask(n) => n.encoder().forward_t(images, train)?,
         })
     }
 
     /// The encoder's first feature map (N, C, H/2, W/2) of `images`, without the decoders (the
     /// right images of Zhan et al.'s stereo feature reconstruction).
     pub fn first_features(&self, images: &Tensor, train: bool) -> Result<Tensor> {
-        let mut f = match self {
-            DepthModule::Plain(n) => n.encoder().forward_t(images, train)?,
-            DepthModule::MultiTask(n) => n.encoder().forward_t(images, train)?,
-        };
-        Ok(f.swap_remove(0))
+        Ok(first_and_deepest(self.encoder_features(images, train)?)?.0)
+    }
+
+    /// The encoder's deepest feature map (N, C5, H/32, W/32) of `images` at test time.
+    pub fn deepest_features(&self, images: &Tensor) -> Result<Tensor> {
+        Ok(first_and_deepest(self.encoder_features(images, false)?)?.1)
     }
 
     /// Test-time forward: disparities only (the transmission decoder is not run).
@@ -93,12 +108,52 @@ impl DepthModule {
     }
 }
 
+/// The first and the last of an encoder's feature maps.
+fn first_and_deepest(mut features: Vec<Tensor>) -> Result<(Tensor, Tensor)> {
+    let deepest = features
+        .pop()
+        .ok_or_else(|| anyhow::anyhow!("the depth encoder returned no feature maps"))?;
+    let first = if features.is_empty() {
+        deepest.shallow_clone()
+    } else {
+        features.swap_remove(0)
+    };
+    Ok((first, deepest))
+}
+
+/// The learned depth level of `[recipe] depth_unit = "learned"` (docs/METHOD.md item 23): one
+/// number per frame, `l = w . avgpool(f_5) + b`, from the depth encoder's deepest features `f_5`;
+/// `w` and `b` start at 0, so the first steps are those of the snippet unit. Part of the depth
+/// net's variables (`level.weight`, `level.bias`).
+pub struct DepthLevel(tch::nn::Linear);
+
+impl DepthLevel {
+    /// Creates `level.*` under `path` for `channels` deepest feature channels.
+    fn new(path: &tch::nn::Path, channels: i64) -> Self {
+        let zero = tch::nn::LinearConfig {
+            ws_init: tch::nn::Init::Const(0.0),
+            bs_init: Some(tch::nn::Init::Const(0.0)),
+            bias: true,
+        };
+        DepthLevel(tch::nn::linear(path / "level", channels, 1, zero))
+    }
+
+    /// `l` (N, 1) of the deepest feature maps (N, C5, h, w).
+    pub fn forward(&self, deepest: &Tensor) -> Tensor {
+        use tch::nn::Module;
+        self.0
+            .forward(&deepest.adaptive_avg_pool2d([1, 1]).flatten(1, -1))
+    }
+}
+
 /// The forward-half networks used at test time: depth and pose.
 pub struct InferenceNets {
     /// Depth variables.
     pub depth_vs: VarStore,
     /// Depth module.
     pub depth: DepthModule,
+    /// The learned depth level (`[recipe] depth_unit = "learned"`), in the depth net's variables.
+    pub level: Option<DepthLevel>,
     /// Pose variables.
     pub pose_vs: VarStore,
     /// Pose network.
@@ -235,12 +290,20 @@ impl InferenceNets {
         } else {
             DepthModule::Plain(DepthNet::new(&depth_vs.root(), &ed)?)
         };
+        // Constant initial values: no draw from the generator, so the pose net's start is unchanged.
+        let level = (cfg.recipe.depth_unit == super::recipe::DepthUnit::Learned)
+            .then(|| -> Result<DepthLevel> {
+                let c5 = ed.encoder.feature_channels()?[4];
+                Ok(DepthLevel::new(&depth_vs.root(), c5))
+            })
+            .transpose()?;
         seed_for(seed, POSE);
         let pose_vs = VarStore::new(device);
         let pose = PoseNet::new(&pose_vs.root(), &pose_config(cfg)?)?;
         Ok(Self {
             depth_vs,
             depth,
+            level,
             pose_vs,
             pose,
         })
@@ -263,6 +326,12 @@ impl InferenceNets {
         self.depth_vs.copy(&src.depth_vs)?;
         self.pose_vs.copy(&src.pose_vs)?;
         Ok(())
+    }
+
+    /// The learned depth level `l` (N, 1) of frames whose deepest encoder features are `deepest`
+    /// (`None` unless `[recipe] depth_unit = "learned"`).
+    pub fn depth_level(&self, deepest: &Tensor) -> Option<Tensor> {
+        self.level.as_ref().map(|h| h.forward(deepest))
     }
 
     /// Loads the trained depth and pose nets of a checkpoint folder (`--resume`).

@@ -27,7 +27,7 @@ pub enum Target {
 
 /// The depth the warps use, from the depth net's sigmoid `s`.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
+#[serde(rename_all = "snake_case")]
 pub enum DepthUnit {
     /// DESIGN.md's bounded map `1 / (1/100 + (1/0.1 - 1/100) s)` (monodepth2).
     Bounded,
@@ -40,6 +40,16 @@ pub enum DepthUnit {
     /// Mean-normalised over each snippet: one unit for all frames of a snippet, so the forward and
     /// backward translations of L_cyc are in the same unit.
     Snippet,
+    /// As `snippet`, with the mean taken over the road just ahead ([`fogvo_warp::Window::ROAD`],
+    /// the bottom quarter of the rows, middle half of the columns), whose distance the camera's
+    /// height fixes: a unit that is nearly the same length on every frame, where the snippet's mean
+    /// follows the scene (docs/METHOD.md item 23).
+    Road,
+    /// The snippet unit times a learned level, `D_snippet exp(mean_snippet(l))`, with `l` one
+    /// number per frame from the depth encoder ([`super::model::DepthLevel`]): the depth net
+    /// sets the unit of the translations, as with the bounded map, without a bound to saturate
+    /// (docs/METHOD.md item 23).
+    Learned,
 }
 
 /// Batch-norm mode of the pose net in the backward half.
@@ -239,7 +249,13 @@ impl RecipeConfig {
             DepthUnit::Bounded => None,
             DepthUnit::Image => Some(fogvo_warp::MeanOver::Image),
             DepthUnit::Batch => Some(fogvo_warp::MeanOver::Batch),
-            DepthUnit::Snippet => Some(fogvo_warp::MeanOver::Groups(snippet_length as i64)),
+            DepthUnit::Snippet | DepthUnit::Learned => {
+                Some(fogvo_warp::MeanOver::Groups(snippet_length as i64))
+            }
+            DepthUnit::Road => Some(fogvo_warp::MeanOver::GroupsWindow {
+                n: snippet_length as i64,
+                window: fogvo_warp::Window::ROAD,
+            }),
         }
     }
 }

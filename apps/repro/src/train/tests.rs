@@ -430,7 +430,7 @@ fn recipe_options_change_their_loss_and_stay_finite() {
     let _g = rng_lock();
     let dir = tempfile::tempdir().unwrap();
     let root = world(dir.path());
-    let options: [(&str, &str, SetOption); 9] = [
+    let options: [(&str, &str, SetOption); 10] = [
         ("configs' defaults", "photometric_fwd", |c| {
             assert!(
                 c.recipe.depth_unit == DepthUnit::Snippet
@@ -445,7 +445,7 @@ fn recipe_options_change_their_loss_and_stay_finite() {
         ("full_resolution_scales = false", "photometric_fwd", |c| {
             c.recipe.full_resolution_scales = false
         }),
-        // Bounded is DESIGN.md's depth; image and batch are the other mean-normalised units.
+        // Bounded is DESIGN.md's depth; image, batch and road are the other mean-normalised units.
         ("depth_unit = bounded", "photometric_fwd", |c| {
             c.recipe.depth_unit = DepthUnit::Bounded
         }),
@@ -454,6 +454,9 @@ fn recipe_options_change_their_loss_and_stay_finite() {
         }),
         ("depth_unit = image", "photometric_fwd", |c| {
             c.recipe.depth_unit = DepthUnit::Image
+        }),
+        ("depth_unit = road", "photometric_fwd", |c| {
+            c.recipe.depth_unit = DepthUnit::Road
         }),
         // Other decoders (the same weights) and other coarse images and intrinsics.
         ("pyramid_grid = centre", "photometric_fwd", |c| {
@@ -508,6 +511,75 @@ fn recipe_options_change_their_loss_and_stay_finite() {
             base[*key]
         );
     }
+}
+
+/// `depth_unit = "learned"`: the level head starts at zero, so the first step's losses are the
+/// snippet unit's; the step moves the head off zero, the level is logged, a checkpoint keeps it,
+/// and the evaluation's refinement depth carries its `exp`.
+#[test]
+fn learned_depth_level_starts_as_the_snippet_unit_and_learns() {
+    use super::recipe::DepthUnit;
+    let _g = rng_lock();
+    let dir = tempfile::tempdir().unwrap();
+    let root = world(dir.path());
+    let mut losses = Vec::new();
+    let mut learned = None;
+    for unit in [DepthUnit::Snippet, DepthUnit::Learned] {
+        let mut cfg = tiny("baseline");
+        cfg.recipe.depth_unit = unit;
+        let mut t = Trainer::new(&cfg, Device::Cpu, None).unwrap();
+        assert_eq!(t.nets.generator.level.is_some(), unit == DepthUnit::Learned);
+        let batch = world_batch(&root, &cfg, 0);
+        let (l, _) = t.train_step(&batch).unwrap();
+        losses.push(l.values.clone());
+        if unit == DepthUnit::Learned {
+            learned = Some((t, cfg, batch));
+        }
+    }
+    let (snippet, level) = (&losses[0], &losses[1]);
+    for k in ["photometric_fwd", "smoothness", "pose_trans_fwd"] {
+        assert!(
+            (snippet[k] - level[k]).abs() <= 1e-6 * snippet[k].abs().max(1e-3),
+            "{k}: {} vs {}",
+            snippet[k],
+            level[k]
+        );
+    }
+    // Zero at the start of the step, so the logged mean level is 0 and its spread 0.
+    assert!(level["depth_level"].abs() < 1e-9 && level["depth_level_std"].abs() < 1e-9);
+    assert!(!snippet.contains_key("depth_level"));
+    let (mut t, cfg, batch) = learned.unwrap();
+    let w = variable(&t.nets.generator.depth_vs, "level.weight");
+    assert!(
+        w.abs().max().double_value(&[]) > 1e-6,
+        "the head did not move"
+    );
+    let (l2, _) = t.train_step(&batch).unwrap();
+    assert!(
+        l2.values["depth_level"].abs() > 1e-7,
+        "{}",
+        l2.values["depth_level"]
+    );
+    // A checkpoint holds the head: fresh nets loaded from it give the same level.
+    let saved = t.save(&dir.path().join("ck"), &l2).unwrap();
+    let mut fresh = super::model::InferenceNets::new(&cfg, Device::Cpu).unwrap();
+    fresh.load_trained(&saved).unwrap();
+    let x = batch.frames.select(1, 0);
+    let deepest = t.nets.generator.depth.deepest_features(&x).unwrap();
+    let (a, b) = (
+        t.nets.generator.depth_level(&deepest).unwrap(),
+        fresh.depth_level(&deepest).unwrap(),
+    );
+    assert!((a - &b).abs().max().double_value(&[]) < 1e-7);
+    // The refinement's depth: the snippet unit times exp of the window's mean level.
+    let depth = Tensor::ones([2, 1, 4, 4], (tch::Kind::Float, Device::Cpu)) * 5.0;
+    let lv = Tensor::from_slice(&[0.2f32, 0.4]).view([2, 1]);
+    let mut recipe = cfg.recipe.clone();
+    let plain = crate::eval::refine::unit_depths(&depth, None, &recipe, 2).unwrap();
+    recipe.depth_unit = DepthUnit::Learned;
+    let with = crate::eval::refine::unit_depths(&depth, Some(&lv), &recipe, 2).unwrap();
+    let ratio = (with / plain).mean(tch::Kind::Float).double_value(&[]);
+    assert!((ratio - 0.3f64.exp()).abs() < 1e-5, "{ratio}");
 }
 
 /// A copy of the variable of `vs` whose name ends with `suffix`.
