@@ -75,8 +75,13 @@ impl Model {
         (self.cfg.data.height, self.cfg.data.width)
     }
 
-    /// Depth in metres (N, 1, H, W) of frames (N, 3, H, W) at the training size.
-    pub fn depth(&self, frames: &Tensor) -> Result<Tensor> {
+    /// `f` of frames (N, 3, H, W), run without gradients on chunks of `DEPTH_CHUNK` frames on the
+    /// model's device, the results concatenated on the CPU.
+    fn by_depth_chunks(
+        &self,
+        frames: &Tensor,
+        f: impl Fn(&Tensor) -> Result<Tensor>,
+    ) -> Result<Tensor> {
         tch::no_grad(|| {
             let mut out = Vec::new();
             let n = frames.size()[0];
@@ -84,11 +89,18 @@ impl Model {
             while i < n {
                 let len = (DEPTH_CHUNK as i64).min(n - i);
                 let x = frames.narrow(0, i, len).to_device(self.device);
-                let disp = self.nets.depth.disparities(&x)?;
-                out.push(disp_to_depth(&disp[0], MIN_DEPTH, MAX_DEPTH)?.to_device(Device::Cpu));
+                out.push(f(&x)?.to_device(Device::Cpu));
                 i += len;
             }
             Ok(Tensor::cat(&out, 0))
+        })
+    }
+
+    /// Depth in metres (N, 1, H, W) of frames (N, 3, H, W) at the training size.
+    pub fn depth(&self, frames: &Tensor) -> Result<Tensor> {
+        self.by_depth_chunks(frames, |x| {
+            let disp = self.nets.depth.disparities(x)?;
+            Ok(disp_to_depth(&disp[0], MIN_DEPTH, MAX_DEPTH)?)
         })
     }
 
@@ -98,19 +110,10 @@ impl Model {
         let Some(head) = &self.nets.level else {
             return Ok(None);
         };
-        tch::no_grad(|| {
-            let mut out = Vec::new();
-            let n = frames.size()[0];
-            let mut i = 0;
-            while i < n {
-                let len = (DEPTH_CHUNK as i64).min(n - i);
-                let x = frames.narrow(0, i, len).to_device(self.device);
-                let deepest = self.nets.depth.deepest_features(&x)?;
-                out.push(head.forward(&deepest).to_device(Device::Cpu));
-                i += len;
-            }
-            Ok(Some(Tensor::cat(&out, 0)))
-        })
+        let levels = self.by_depth_chunks(frames, |x| {
+            Ok(head.forward(&self.nets.depth.deepest_features(x)?))
+        })?;
+        Ok(Some(levels))
     }
 
     /// Relative motions `T_{i+1<-i}` (maps points of frame i to frame i+1) of windows of
