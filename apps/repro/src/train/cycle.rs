@@ -136,8 +136,8 @@ pub(crate) struct Arrangement {
     /// First target frame of each snippet, and the number of targets.
     pub(crate) first: i64,
     pub(crate) count: i64,
-    /// Each source view: its first frame, and whether the pair poses relating it to the target
-    /// (pairs `first.min(source)..`) are inverted (a source before its target).
+    /// Each source view: its first frame, and whether it lies before its target (the pair poses
+    /// relating them are then inverted). Target `first + i` takes source `frame + i`.
     pub(crate) sources: Vec<(i64, bool)>,
     /// The view whose reconstruction the discriminator judges and the backward half takes as Î_pre.
     synth: usize,
@@ -153,22 +153,32 @@ impl Arrangement {
                 sources: vec![(1, false)],
                 synth: 0,
             },
-            // The centre frame c from c-1 (T_{c-1,c} = T(p_{c-1})^-1) and c+1 (T_{c+1,c} = T(p_c)).
+            // The centre frame c from every other frame of the snippet, nearest first: c-1
+            // (T_{c-1,c} = T(p_{c-1})^-1), c+1 (T_{c+1,c} = T(p_c)), then c-2, c+2, ... with the
+            // pair transforms chained (monodepth2 at l = 3, SfMLearner at l = 5).
             Target::Centre => {
                 let c = (l - 1) / 2;
                 Arrangement {
                     first: c,
                     count: 1,
-                    sources: vec![(c - 1, true), (c + 1, false)],
+                    sources: (1..=c)
+                        .flat_map(|d| [(c - d, true), (c + d, false)])
+                        .collect(),
                     synth: 1,
                 }
             }
         }
     }
 
-    /// The pair whose pose relates source frame `src` to the target frames (`count` of them).
+    /// The pair whose pose relates the adjacent source frame `src` to the target frames.
     fn pair(&self, src: i64) -> i64 {
         self.first.min(src)
+    }
+
+    /// The explainability mask (pair index of the forward pose pass) that weighs source `src`:
+    /// each source of the snippet has its own, in frame order.
+    fn mask(&self, src: i64) -> i64 {
+        if src < self.first { src } else { src - 1 }
     }
 }
 
@@ -217,7 +227,7 @@ fn forward_half(
                 masks: arr
                     .sources
                     .iter()
-                    .map(|&(s, _)| lv.masks(arr.pair(s), arr.count))
+                    .map(|&(s, _)| lv.masks(arr.mask(s), arr.count))
                     .collect(),
             })
         })
@@ -230,12 +240,22 @@ fn forward_half(
     half_cycle(&half_loss(cfg, reduction), &transforms, &scales)
 }
 
-/// `T_src_tgt` (B count, 4, 4) of each source view of `arr`, from the pair transforms (B, L-1, 4, 4).
+/// `T_src_tgt` (B count, 4, 4) of each source view of `arr`, from the pair transforms (B, L-1, 4, 4):
+/// for a source after its target, `T_{s,t} = T(p_{s-1}) ... T(p_t)`; before it,
+/// `T_{s,t} = (T(p_{t-1}) ... T(p_s))^-1`.
 pub(crate) fn source_transforms(arr: &Arrangement, t_pairs: &Tensor) -> Result<Vec<Tensor>> {
     arr.sources
         .iter()
         .map(|&(src, inverse)| {
-            let t = pairs_of(t_pairs, arr.pair(src), arr.count);
+            let (lo, hi) = if inverse {
+                (src, arr.first)
+            } else {
+                (arr.first, src)
+            };
+            let mut t = pairs_of(t_pairs, lo, arr.count);
+            for p in lo + 1..hi {
+                t = pairs_of(t_pairs, p, arr.count).matmul(&t);
+            }
             if inverse { Ok(se3::invert(&t)?) } else { Ok(t) }
         })
         .collect()

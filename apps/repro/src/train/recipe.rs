@@ -18,10 +18,11 @@ pub enum Target {
     /// from I_cur alone (SfMLearner's pair loss).
     #[default]
     Pair,
-    /// monodepth2: the snippet's centre frame reconstructed from both neighbours, combined by the
-    /// per-pixel minimum of their errors, so a pixel that leaves one neighbour's view is scored
-    /// against the other. Needs an odd snippet length >= 3. The backward half runs on the pair
-    /// (centre, next).
+    /// monodepth2: the snippet's centre frame reconstructed from every other frame of the snippet
+    /// (its two neighbours at 3 frames, all four others at 5 as in SfMLearner, the far ones through
+    /// chained pair poses), combined by the per-pixel minimum of their errors, so a pixel that leaves
+    /// one source's view is scored against another. Needs an odd snippet length >= 3. The backward
+    /// half runs on the pair (centre, next).
     Centre,
 }
 

@@ -430,7 +430,7 @@ fn recipe_options_change_their_loss_and_stay_finite() {
     let _g = rng_lock();
     let dir = tempfile::tempdir().unwrap();
     let root = world(dir.path());
-    let options: [(&str, &str, SetOption); 10] = [
+    let options: [(&str, &str, SetOption); 11] = [
         ("configs' defaults", "photometric_fwd", |c| {
             assert!(
                 c.recipe.depth_unit == DepthUnit::Snippet
@@ -464,6 +464,10 @@ fn recipe_options_change_their_loss_and_stay_finite() {
         }),
         ("target = pair", "photometric_fwd", |c| {
             c.recipe.target = Target::Pair
+        }),
+        // Five frames: the centre frame from all four others, two of them through chained poses.
+        ("snippet_length = 5", "photometric_fwd", |c| {
+            c.data.snippet_length = 5
         }),
         ("auto_mask = false", "photometric_fwd", |c| {
             c.recipe.auto_mask = false
@@ -511,6 +515,41 @@ fn recipe_options_change_their_loss_and_stay_finite() {
             base[*key]
         );
     }
+}
+
+/// The centre target of a 5-frame snippet takes every other frame as a source, nearest first, with
+/// the pair transforms chained: known answer on pure translations `t_i = (i + 1, 0, 0)` of pair i.
+#[test]
+fn centre_target_chains_the_pair_poses_of_far_sources() {
+    use super::cycle::{Arrangement, source_transforms};
+    use super::recipe::Target;
+    let arr = Arrangement::new(Target::Centre, 5);
+    assert_eq!((arr.first, arr.count), (2, 1));
+    assert_eq!(
+        arr.sources,
+        vec![(1, true), (3, false), (0, true), (4, false)]
+    );
+    let pairs: Vec<Tensor> = (0..4)
+        .map(|i| {
+            let mut m = [0.0f32; 16];
+            for d in 0..4 {
+                m[d * 5] = 1.0;
+            }
+            m[3] = (i + 1) as f32;
+            Tensor::from_slice(&m).view([4, 4])
+        })
+        .collect();
+    let t_pairs = Tensor::stack(&pairs, 0).unsqueeze(0);
+    let tx: Vec<f64> = source_transforms(&arr, &t_pairs)
+        .unwrap()
+        .iter()
+        .map(|t| t.double_value(&[0, 0, 3]))
+        .collect();
+    // T_{1,2} = T(p_1)^-1, T_{3,2} = T(p_2), T_{0,2} = (T(p_1) T(p_0))^-1, T_{4,2} = T(p_3) T(p_2).
+    assert_eq!(tx, vec![-2.0, 3.0, -3.0, 7.0]);
+    // Three frames keep monodepth2's two neighbours.
+    let arr3 = Arrangement::new(Target::Centre, 3);
+    assert_eq!(arr3.sources, vec![(0, true), (2, false)]);
 }
 
 /// `depth_unit = "learned"`: the level head starts at zero, so the first step's losses are the
