@@ -39,6 +39,9 @@ pub struct Adam {
     vars: Vec<(String, Tensor)>,
     m: Vec<Tensor>,
     v: Vec<Tensor>,
+    /// Each variable's factor on the learning rate (1 unless [`Adam::set_factor`] changed it; a
+    /// schedule, not saved).
+    factor: Vec<f64>,
     step: u64,
 }
 
@@ -67,11 +70,13 @@ impl Adam {
         }
         let m = vars.iter().map(|(_, t)| t.zeros_like()).collect();
         let v = vars.iter().map(|(_, t)| t.zeros_like()).collect();
+        let factor = vec![1.0; vars.len()];
         Ok(Self {
             params,
             vars,
             m,
             v,
+            factor,
             step: 0,
         })
     }
@@ -99,6 +104,17 @@ impl Adam {
     /// Sets the learning rate of the following steps (a schedule; the checkpoint keeps the base rate).
     pub fn set_lr(&mut self, lr: f64) {
         self.params.lr = lr;
+    }
+
+    /// Sets the factor on the learning rate of the variables of the store labelled `label` (names
+    /// `label/...`, as [`Adam::collect`] gives them): they step by `factor * lr` from now on.
+    pub fn set_factor(&mut self, label: &str, factor: f64) {
+        let prefix = format!("{label}/");
+        for ((name, _), f) in self.vars.iter().zip(self.factor.iter_mut()) {
+            if name.starts_with(&prefix) {
+                *f = factor;
+            }
+        }
     }
 
     /// Sets every gradient to zero.
@@ -169,7 +185,7 @@ impl Adam {
                 let _ = v.g_mul_scalar_(p.beta2);
                 let _ = v.g_add_(&(g.square() * (1.0 - p.beta2)));
                 let denom = (&*v / bc2).sqrt() + p.eps;
-                let update = (&*m / bc1) / denom * p.lr;
+                let update = (&*m / bc1) / denom * (p.lr * self.factor[i]);
                 let _ = var.g_sub_(&update);
             }
         });
@@ -242,6 +258,39 @@ mod tests {
             weight_decay: 0.0,
             grad_clip: 0.0,
         }
+    }
+
+    /// A store's factor scales its variables' steps alone: Adam's first step is `lr sign(g)`, so
+    /// `pose/x` moves by 0.1 x 0.1 and `depth/y` by 0.1; a factor of 1 restores the full step.
+    #[test]
+    fn a_stores_factor_scales_only_its_own_steps() {
+        let x = Tensor::from_slice(&[1.0f32, -1.0]).set_requires_grad(true);
+        let y = Tensor::from_slice(&[1.0f32, -1.0]).set_requires_grad(true);
+        let vars = vec![
+            ("pose/x".to_string(), x.shallow_clone()),
+            ("depth/y".to_string(), y.shallow_clone()),
+        ];
+        let mut opt = Adam::new(params(), vars).unwrap();
+        opt.set_factor("pose", 0.1);
+        opt.zero_grad();
+        (x.square().sum(Kind::Float) + y.square().sum(Kind::Float)).backward();
+        opt.step();
+        let moved = |t: &Tensor| (t.double_value(&[0]), t.double_value(&[1]));
+        let (x0, x1) = moved(&x);
+        let (y0, y1) = moved(&y);
+        assert!(
+            (x0 - 0.99).abs() < 1e-6 && (x1 + 0.99).abs() < 1e-6,
+            "{x0} {x1}"
+        );
+        assert!(
+            (y0 - 0.9).abs() < 1e-6 && (y1 + 0.9).abs() < 1e-6,
+            "{y0} {y1}"
+        );
+        // The label is a whole path segment: "pos" names no store.
+        opt.set_factor("pos", 0.0);
+        assert!(opt.factor.iter().all(|&f| f > 0.0));
+        opt.set_factor("pose", 1.0);
+        assert_eq!(opt.factor, vec![1.0, 1.0]);
     }
 
     /// Against the closed form of the first steps on f(x) = sum(x^2) (grad 2x), computed here in f64.

@@ -363,6 +363,12 @@ pub struct OptimConfig {
     /// Factor of each decay in `lr_decay_at` (0.1).
     #[serde(default = "default_lr_decay")]
     pub lr_decay: f64,
+    /// Further decays of the pose net's rate alone (not the paper's): at each fraction `f` of
+    /// `run.steps` listed here, the pose net's rate is also multiplied by `lr_decay`, so that the pose
+    /// settles while the depth net, whose learned level (`depth_unit = "learned"`) can follow it,
+    /// keeps training. Empty (the default) = the pose net follows `lr_decay_at` only.
+    #[serde(default)]
+    pub pose_lr_decay_at: Vec<f64>,
     /// Decay `γ` of the Polyak average of the depth and pose nets that is evaluated
     /// (`w̄ ← γ_t w̄ + (1 - γ_t) w` after each step, `γ_t = min(γ, (1 + t) / (10 + t))`; see
     /// `train::ema`). 0 = off: the trained weights are evaluated.
@@ -377,13 +383,22 @@ fn default_lr_decay() -> f64 {
 impl OptimConfig {
     /// The factor of the base learning rates at `step` of a `steps`-step run (see `lr_decay_at`).
     pub fn lr_factor(&self, step: u64, steps: u64) -> f64 {
-        let passed = self
-            .lr_decay_at
-            .iter()
-            .filter(|&&f| step >= (f * steps as f64).round() as u64)
-            .count();
-        self.lr_decay.powi(passed as i32)
+        decay_factor(&self.lr_decay_at, self.lr_decay, step, steps)
     }
+
+    /// The pose net's further factor at `step` (see `pose_lr_decay_at`), on top of [`Self::lr_factor`].
+    pub fn pose_lr_factor(&self, step: u64, steps: u64) -> f64 {
+        decay_factor(&self.pose_lr_decay_at, self.lr_decay, step, steps)
+    }
+}
+
+/// `decay^#{f in at : step >= round(f * steps)}`.
+fn decay_factor(at: &[f64], decay: f64, step: u64, steps: u64) -> f64 {
+    let passed = at
+        .iter()
+        .filter(|&&f| step >= (f * steps as f64).round() as u64)
+        .count();
+    decay.powi(passed as i32)
 }
 
 /// Model-based haze priors (fogvo-haze) for L_rec and L_aux.
@@ -627,18 +642,19 @@ impl TrainConfig {
     /// The learning-rate decay points and `[run]`'s counts.
     fn validate_schedule(&self) -> Result<()> {
         let o = &self.optim;
-        if let Some(f) = o
-            .lr_decay_at
-            .iter()
-            .find(|f| !(f.is_finite() && **f > 0.0 && **f < 1.0))
-        {
-            bail!("optim.lr_decay_at entries must be fractions of run.steps in (0, 1), got {f}");
-        }
-        if o.lr_decay_at.windows(2).any(|w| w[0] >= w[1]) {
-            bail!(
-                "optim.lr_decay_at must be increasing, got {:?}",
-                o.lr_decay_at
-            );
+        for (key, at) in [
+            ("optim.lr_decay_at", &o.lr_decay_at),
+            ("optim.pose_lr_decay_at", &o.pose_lr_decay_at),
+        ] {
+            if let Some(f) = at
+                .iter()
+                .find(|f| !(f.is_finite() && **f > 0.0 && **f < 1.0))
+            {
+                bail!("{key} entries must be fractions of run.steps in (0, 1), got {f}");
+            }
+            if at.windows(2).any(|w| w[0] >= w[1]) {
+                bail!("{key} must be increasing, got {at:?}");
+            }
         }
         for (key, v) in [
             ("run.steps", self.run.steps),
@@ -858,6 +874,20 @@ mod tests {
         assert_eq!(o.lr_factor(90, 100), 0.25);
         o.lr_decay_at.clear();
         assert_eq!(o.lr_factor(99, 100), 1.0);
+        // The pose net's own decays: none by default, then on top of the shared ones.
+        assert!(o.pose_lr_decay_at.is_empty());
+        assert_eq!(o.pose_lr_factor(99, 100), 1.0);
+        o.pose_lr_decay_at = vec![0.3];
+        assert_eq!(o.pose_lr_factor(29, 100), 1.0);
+        assert_eq!(o.pose_lr_factor(30, 100), 0.5);
+        assert_eq!(o.lr_factor(30, 100), 1.0);
+        let bad = text.replace("pose_lr_decay_at = []", "pose_lr_decay_at = [1.0]");
+        assert_ne!(bad, text);
+        let err = format!("{:#}", TrainConfig::from_toml_str(&bad).unwrap_err());
+        assert!(
+            err.contains("optim.pose_lr_decay_at entries must be fractions"),
+            "{err}"
+        );
         // Unsorted fractions are refused.
         let bad = text.replace("lr_decay_at = [0.75]", "lr_decay_at = [0.8, 0.5]");
         assert_ne!(bad, text);

@@ -168,6 +168,8 @@ impl Trainer {
         }
         let factor = self.cfg.optim.lr_factor(self.step, self.cfg.run.steps);
         self.adam_g.set_lr(self.cfg.optim.lr * factor);
+        let pose_factor = self.cfg.optim.pose_lr_factor(self.step, self.cfg.run.steps);
+        self.adam_g.set_factor(model::POSE, pose_factor);
         if let Some(d) = self.adam_d.as_mut() {
             d.set_lr(self.cfg.optim.disc_lr * factor);
         }
@@ -183,6 +185,12 @@ impl Trainer {
         out.0
             .values
             .insert("lr".to_string(), self.cfg.optim.lr * factor);
+        if !self.cfg.optim.pose_lr_decay_at.is_empty() {
+            out.0.values.insert(
+                "lr_pose".to_string(),
+                self.cfg.optim.lr * factor * pose_factor,
+            );
+        }
         if !self.cfg.recipe.rotation_warmup.is_empty() {
             out.0.values.insert(
                 "rot_gate".to_string(),
