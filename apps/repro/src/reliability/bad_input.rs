@@ -90,7 +90,7 @@ fn bad_input_table() {
     let ds = |p: &Path| p.display().to_string();
     // --- train: every config error fails in validation, before OUT is created
     let mut cases = Vec::new();
-    let train_cases: [(&'static str, &str, &str, &str, &[&'static str]); 12] = [
+    let train_cases: [(&'static str, &str, &str, &str, &[&'static str]); 13] = [
         (
             "optim.lr = nan",
             "lr",
@@ -146,6 +146,13 @@ fn bad_input_table() {
             "lr_decay_at",
             "[1.5]",
             "optim.lr_decay_at entries must be fractions of run.steps in (0, 1), got 1.5",
+            &[],
+        ),
+        (
+            "optim.pose_lr_decay_at = [1.0]",
+            "pose_lr_decay_at",
+            "[1.0]",
+            "optim.pose_lr_decay_at entries must be fractions of run.steps in (0, 1), got 1",
             &[],
         ),
         (
@@ -486,7 +493,7 @@ fn bad_input_table() {
             }
         });
     }
-    assert_eq!(n, 30, "rows of the table (docs/RELIABILITY.md counts them)");
+    assert_eq!(n, 31, "rows of the table (docs/RELIABILITY.md counts them)");
 
     // --- the good paths these refusals must not break, and the repeated-run refusals
     let ok = run(

@@ -881,13 +881,7 @@ mod tests {
         assert_eq!(o.pose_lr_factor(29, 100), 1.0);
         assert_eq!(o.pose_lr_factor(30, 100), 0.5);
         assert_eq!(o.lr_factor(30, 100), 1.0);
-        let bad = text.replace("pose_lr_decay_at = []", "pose_lr_decay_at = [1.0]");
-        assert_ne!(bad, text);
-        let err = format!("{:#}", TrainConfig::from_toml_str(&bad).unwrap_err());
-        assert!(
-            err.contains("optim.pose_lr_decay_at entries must be fractions"),
-            "{err}"
-        );
+        // (A fraction outside (0, 1) is refused: the bad-input table's `pose_lr_decay_at` row.)
         // Unsorted fractions are refused.
         let bad = text.replace("lr_decay_at = [0.75]", "lr_decay_at = [0.8, 0.5]");
         assert_ne!(bad, text);
