@@ -78,16 +78,16 @@ bench: setup
 
 # `make demo`: render the embedded world driven along KITTI's trajectories (the first 300 frames of each of
 # 00-10 at 64x192, KITTI-like light, fog beta 0.02) if absent, train the
-# complete method with tiny networks on the CPU (configs/demo.toml), evaluate it (its pose network alone, and with
-# its rotations refined photometrically: --refine-pose) beside two trivial
-# baselines and write runs/demo/report.md (tables, plots).
+# complete method with tiny networks on the CPU (configs/demo.toml), evaluate it (its networks alone, with
+# its rotations refined photometrically: --refine-pose, and with test-time flip averaging: --flip-average)
+# beside two trivial baselines and write runs/demo/report.md (tables, plots).
 REPRO := ./target/release/repro
 DEMO_DATA := data/demo-kitti
 DEMO_OUT := runs/demo
 
 demo: build
 	$(REPRO) synth --out $(DEMO_DATA) --trajectory kitti --frames 300 --size 64x192 --quiet
-	$(REPRO) ablation --configs configs --variants demo --data $(DEMO_DATA) --out $(DEMO_OUT) --device cpu --baselines --refine-pose 50 --quiet
+	$(REPRO) ablation --configs configs --variants demo --data $(DEMO_DATA) --out $(DEMO_OUT) --device cpu --baselines --refine-pose 50 --flip-average --quiet
 	@echo "demo report: $(DEMO_OUT)/report.md"
 
 # `make reproduce-synthetic`: the five ablation variants on the embedded world at 128x416 (data/synth,
@@ -104,7 +104,7 @@ SYNTH_BASE := $(if $(PAPER),,--base configs/synthetic-cpu.toml)
 
 reproduce-synthetic: build
 	$(REPRO) synth --out $(SYNTH_DATA) --trajectory kitti --frames 300 --size 128x416
-	$(REPRO) ablation --configs configs $(SYNTH_BASE) --data $(SYNTH_DATA) --out $(SYNTH_OUT) --device $(DEVICE) --baselines --refine-pose 50 --resume --quiet $(if $(SYNTH_STEPS),--steps $(SYNTH_STEPS))
+	$(REPRO) ablation --configs configs $(SYNTH_BASE) --data $(SYNTH_DATA) --out $(SYNTH_OUT) --device $(DEVICE) --baselines --refine-pose 50 --flip-average --resume --quiet $(if $(SYNTH_STEPS),--steps $(SYNTH_STEPS))
 	@echo "tables: $(SYNTH_OUT)/tables.md, report: $(SYNTH_OUT)/report.md"
 
 clean:

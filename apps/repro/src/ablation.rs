@@ -57,6 +57,11 @@ pub struct AblationArgs {
     /// "`<variant> + rotation refinement`" (0 = no such rows).
     #[arg(long, default_value_t = 0)]
     pub refine_pose: usize,
+    /// Also score each variant with test-time flip averaging (each depth and pose the mean with the
+    /// mirrored prediction of the flipped frames; `repro eval pose --flip-average`), as extra rows
+    /// "`<variant> + flip average`".
+    #[arg(long)]
+    pub flip_average: bool,
     /// No progress bars.
     #[arg(long)]
     pub quiet: bool,
@@ -83,9 +88,32 @@ pub struct ReportArgs {
     /// Also score the poses with refined rotations (see `repro ablation --refine-pose`).
     #[arg(long, default_value_t = 0)]
     pub refine_pose: usize,
+    /// Also score with test-time flip averaging (see `repro ablation --flip-average`).
+    #[arg(long)]
+    pub flip_average: bool,
     /// Device.
     #[arg(long, default_value = "auto")]
     pub device: String,
+}
+
+/// How the variants are evaluated.
+struct EvalSettings {
+    /// Depth on every n-th test frame.
+    every: usize,
+    /// Rotation-refinement iterations of the extra pose rows (0 = none).
+    refine: usize,
+    /// Extra rows with test-time flip averaging ([`eval::flip`]).
+    flip_average: bool,
+}
+
+impl EvalSettings {
+    fn of(every: usize, refine: usize, flip_average: bool) -> Self {
+        Self {
+            every,
+            refine,
+            flip_average,
+        }
+    }
 }
 
 /// A trained (or failed) variant.
@@ -165,8 +193,7 @@ pub fn ablation(a: &AblationArgs) -> Result<()> {
         a.data.as_deref(),
         &a.out,
         a.baselines,
-        a.every,
-        a.refine_pose,
+        &EvalSettings::of(a.every, a.refine_pose, a.flip_average),
         &device,
     )
 }
@@ -187,10 +214,14 @@ pub fn report_cmd(a: &ReportArgs) -> Result<()> {
         a.data.as_deref(),
         &a.out,
         a.baselines,
-        a.every,
-        a.refine_pose,
+        &EvalSettings::of(a.every, a.refine_pose, a.flip_average),
         &a.device,
     )
+}
+
+/// The row name of a variant scored with test-time flip averaging.
+fn flipped_label(variant: &str) -> String {
+    format!("{}{}", report::label(variant), report::FLIP_SUFFIX)
 }
 
 /// The row name of a variant's poses with refined rotations.
@@ -217,13 +248,17 @@ struct Evaluated {
     step: u64,
 }
 
+/// Scores one run: into `RUN/eval` with the networks' own predictions, or with `flip` into
+/// `RUN/eval_flip` with test-time flip averaging (and no refined rows).
 fn evaluate_run(
     rec: &RunRecord,
     data: Option<&Path>,
-    every: usize,
-    refine: usize,
+    settings: &EvalSettings,
+    flip: bool,
     device: tch::Device,
 ) -> Evaluated {
+    let every = settings.every;
+    let refine = if flip { 0 } else { settings.refine };
     let failed = |why: String| Evaluated {
         result: VariantResult {
             variant: rec.variant.clone(),
@@ -240,10 +275,13 @@ fn evaluate_run(
         return failed(format!("training: {e}"));
     }
     let model = match Model::open(&rec.run_dir, device) {
-        Ok(m) => m,
+        Ok(m) => Model {
+            flip_average: flip,
+            ..m
+        },
         Err(e) => return failed(format!("loading: {e:#}")),
     };
-    let out = rec.run_dir.join("eval");
+    let out = rec.run_dir.join(if flip { "eval_flip" } else { "eval" });
     let depth = eval::depth_options(&model.cfg, data, "synthetic", 50.0, None, every)
         .and_then(|o| eval::eval_depth(&model, &o, &out))
         .map_err(|e| format!("depth evaluation: {e:#}"));
@@ -356,22 +394,34 @@ fn build_report(
     data: Option<&Path>,
     out: &Path,
     baselines: bool,
-    every: usize,
-    refine: usize,
+    settings: &EvalSettings,
     device: &str,
 ) -> Result<()> {
+    let (every, refine) = (settings.every, settings.refine);
     let device = crate::device::parse_device(device)?;
     std::fs::create_dir_all(out.join("plots"))
         .with_context(|| format!("creating {}", out.join("plots").display()))?;
     let mut evals = Vec::new();
     for rec in records {
         eprintln!("repro report: evaluating {}", rec.run_dir.display());
-        let mut e = evaluate_run(rec, data, every, refine, device);
+        let mut e = evaluate_run(rec, data, settings, false, device);
         // Remember where the predictions are for the depth panel.
         if let Some(c) = &mut e.cfg {
             c.run.name = rec.run_dir.join("eval").to_string_lossy().into_owned();
         }
         evals.push(e);
+    }
+    let mut flipped = Vec::new();
+    if settings.flip_average {
+        for rec in records {
+            eprintln!(
+                "repro report: evaluating {} with flip averaging",
+                rec.run_dir.display()
+            );
+            let mut r = evaluate_run(rec, data, settings, true, device).result;
+            r.variant = flipped_label(&r.variant);
+            flipped.push(r);
+        }
     }
     let cfg0 = evals.iter().find_map(|e| e.cfg.clone());
     let data_root = match (data, &cfg0) {
@@ -551,6 +601,7 @@ fn build_report(
         results: evals
             .iter()
             .map(|e| e.result.clone())
+            .chain(flipped.iter().cloned())
             .chain(
                 evals
                     .iter()
@@ -669,6 +720,13 @@ fn build_report(
         let _ = writeln!(
             md,
             "Rows \"+ rotation refinement\" score the same networks with each frame-to-frame rotation refined at test time by {refine} iterations of direct photometric alignment (SSIM + L1, auto-masked, half resolution) of the next frame onto the current one through the depth network's depth; the translation stays the pose network's (`repro eval pose --refine {refine}`, docs/METHOD.md). It is a test-time optimisation on top of the trained networks, not part of the paper's method: the rows without it are the networks alone.\n"
+        );
+    }
+    if settings.flip_average {
+        let _ = writeln!(md, "\n## Flip averaging\n");
+        let _ = writeln!(
+            md,
+            "Rows \"+ flip average\" score the same networks with every depth and every frame-to-frame motion averaged with the network's mirrored prediction on the horizontally flipped frames (disparities flipped back, motions mirrored by S T S with S = diag(-1, 1, 1); `repro eval pose --flip-average`, docs/METHOD.md). It costs a second forward pass at test time and is not part of the paper's method: the rows without it are the networks alone.\n"
         );
     }
     if !plot_files.is_empty() {

@@ -222,6 +222,9 @@ fn comparison_label(variant: &str) -> Option<&'static str> {
 /// --refine-pose`).
 pub const REFINED_SUFFIX: &str = " + rotation refinement";
 
+/// Suffix of the rows scored with test-time flip averaging (`repro ablation --flip-average`).
+pub const FLIP_SUFFIX: &str = " + flip average";
+
 /// The comparison preset a refined row belongs to (`"vid2depth + rotation refinement"`).
 fn refined_comparison(variant: &str) -> Option<&'static str> {
     variant

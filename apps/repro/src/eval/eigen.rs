@@ -410,7 +410,6 @@ mod tests {
     use super::*;
     use crate::kitti::velodyne::sparse_depth;
     use crate::train::config::TrainConfig;
-    use crate::train::model::InferenceNets;
     use nalgebra::{Matrix4, Vector4};
     use tch::Device;
 
@@ -887,13 +886,7 @@ depth.astype(np.float32).tofile(out)
         cfg.data.height = 64;
         cfg.data.width = 192;
         cfg.run.device = "cpu".into();
-        let nets = InferenceNets::new(&cfg, Device::Cpu).unwrap();
-        Model {
-            cfg,
-            nets,
-            device: Device::Cpu,
-            step: 0,
-        }
+        Model::untrained(cfg, Device::Cpu).unwrap()
     }
 
     #[test]

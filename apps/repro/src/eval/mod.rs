@@ -4,6 +4,7 @@
 //! Also the two trivial baselines of the demo report: per-row-mean depth and constant-velocity pose.
 
 pub mod eigen;
+pub mod flip;
 pub mod refine;
 pub mod seq;
 
@@ -51,23 +52,33 @@ pub struct Model {
     pub device: Device,
     /// Step of the loaded checkpoint.
     pub step: u64,
+    /// Average every depth and pose with the mirrored prediction of the flipped frames ([`flip`]).
+    pub flip_average: bool,
 }
 
 impl Model {
+    /// `cfg`'s networks at their initialisation (step 0, no flip averaging).
+    pub fn untrained(cfg: TrainConfig, device: Device) -> Result<Self> {
+        let nets = InferenceNets::new(&cfg, device)?;
+        Ok(Self {
+            cfg,
+            nets,
+            device,
+            step: 0,
+            flip_average: false,
+        })
+    }
+
     /// Opens the latest checkpoint of `run`.
     pub fn open(run: &Path, device: Device) -> Result<Self> {
         let rd = RunDir::open(run)?;
         let cfg = TrainConfig::load(&rd.config())?;
         let (dir, state) = checkpoint::latest(&rd.checkpoints())?
             .with_context(|| format!("{} has no checkpoint yet", rd.checkpoints().display()))?;
-        let mut nets = InferenceNets::new(&cfg, device)?;
-        nets.load_checkpoint(&dir)?;
-        Ok(Self {
-            cfg,
-            nets,
-            device,
-            step: state.step,
-        })
+        let mut model = Self::untrained(cfg, device)?;
+        model.nets.load_checkpoint(&dir)?;
+        model.step = state.step;
+        Ok(model)
     }
 
     /// Training input size (height, width).
@@ -96,11 +107,16 @@ impl Model {
         })
     }
 
-    /// Depth in metres (N, 1, H, W) of frames (N, 3, H, W) at the training size.
+    /// Depth in metres (N, 1, H, W) of frames (N, 3, H, W) at the training size (with
+    /// [`Model::flip_average`], of the mean disparity of the frames and the flipped frames).
     pub fn depth(&self, frames: &Tensor) -> Result<Tensor> {
         self.by_depth_chunks(frames, |x| {
-            let disp = self.nets.depth.disparities(x)?;
-            Ok(disp_to_depth(&disp[0], MIN_DEPTH, MAX_DEPTH)?)
+            let mut disp = self.nets.depth.disparities(x)?.swap_remove(0);
+            if self.flip_average {
+                let of_flipped = self.nets.depth.disparities(&x.flip([3]))?.swap_remove(0);
+                disp = flip::average_flipped_disparity(&disp, &of_flipped)?;
+            }
+            Ok(disp_to_depth(&disp, MIN_DEPTH, MAX_DEPTH)?)
         })
     }
 
@@ -132,13 +148,19 @@ impl Model {
                     .map(|&s| frames.narrow(0, s as i64, length as i64))
                     .collect();
                 let x = Tensor::stack(&snippets, 0).to_device(self.device);
-                let poses = self
-                    .nets
-                    .poses(&self.cfg, &x, None, false, false)?
-                    .poses
-                    .to_device(Device::Cpu)
-                    .to_kind(Kind::Double);
-                let v: Vec<f64> = Vec::<f64>::try_from(&poses.contiguous().view([-1]))?;
+                let pose_values = |x: &Tensor| -> Result<Vec<f64>> {
+                    let poses = self
+                        .nets
+                        .poses(&self.cfg, x, None, false, false)?
+                        .poses
+                        .to_device(Device::Cpu)
+                        .to_kind(Kind::Double);
+                    Ok(Vec::<f64>::try_from(&poses.contiguous().view([-1]))?)
+                };
+                let mut v = pose_values(&x)?;
+                if self.flip_average {
+                    v = flip::average_with_mirrored(&v, &pose_values(&x.flip([4]))?)?;
+                }
                 for w in 0..chunk.len() {
                     let mut ms = Vec::with_capacity(length - 1);
                     for p in 0..length - 1 {
@@ -703,6 +725,10 @@ pub struct EvalDepthArgs {
     /// Output folder (default RUN/eval).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Average every prediction with the mirrored prediction of the horizontally flipped frames
+    /// (test-time flip averaging, docs/METHOD.md "Test-time flip averaging"; 2x the network cost).
+    #[arg(long)]
+    pub flip_average: bool,
 }
 
 /// `repro eval pose` arguments.
@@ -723,6 +749,10 @@ pub struct EvalPoseArgs {
     /// Output folder (default RUN/eval).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Average every prediction with the mirrored prediction of the horizontally flipped frames
+    /// (test-time flip averaging, docs/METHOD.md "Test-time flip averaging"; 2x the network cost).
+    #[arg(long)]
+    pub flip_average: bool,
     /// Refine the rotation of every motion of the pose network by N iterations of direct
     /// photometric alignment on the depth network's depth, at half resolution (0 = the network's
     /// own poses; docs/METHOD.md "Test-time rotation refinement").
@@ -816,7 +846,8 @@ pub fn run(cmd: &EvalCommand) -> Result<()> {
             } else {
                 None
             };
-            let model = Model::open(&a.run, crate::device::parse_device(&a.device)?)?;
+            let mut model = Model::open(&a.run, crate::device::parse_device(&a.device)?)?;
+            model.flip_average = a.flip_average;
             let out = a.out.clone().unwrap_or_else(|| a.run.join("eval"));
             let s = match &eigen_options {
                 Some(o) => eigen::eval_eigen(&model, o, &out)?,
@@ -839,7 +870,8 @@ pub fn run(cmd: &EvalCommand) -> Result<()> {
             println!("{}", serde_json::to_string_pretty(&s)?);
         }
         EvalCommand::Pose(a) => {
-            let model = Model::open(&a.run, crate::device::parse_device(&a.device)?)?;
+            let mut model = Model::open(&a.run, crate::device::parse_device(&a.device)?)?;
+            model.flip_average = a.flip_average;
             let data = a
                 .data
                 .clone()

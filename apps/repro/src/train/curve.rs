@@ -159,14 +159,8 @@ impl CurveData {
     /// Scores `nets` (copied into an evaluation model: eval-mode batch norm, no dropout).
     pub fn score(&self, cfg: &TrainConfig, nets: &InferenceNets) -> Result<CurvePoint> {
         let device = nets.depth_vs.device();
-        let mut copy = InferenceNets::new(cfg, device)?;
-        copy.copy_weights(nets)?;
-        let model = Model {
-            cfg: cfg.clone(),
-            nets: copy,
-            device,
-            step: 0,
-        };
+        let mut model = Model::untrained(cfg.clone(), device)?;
+        model.nets.copy_weights(nets)?;
         let mut abs_rel = Vec::new();
         let mut ate = BTreeMap::new();
         for sub in &self.subsets {

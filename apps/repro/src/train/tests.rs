@@ -417,6 +417,43 @@ fn eval_of_a_few_step_checkpoint_writes_well_formed_files_and_metrics() {
     )
     .unwrap();
     assert_eq!(cv.ate.count, 6);
+
+    // `repro report --flip-average`: each run gets a second, flip-averaged row from RUN/eval_flip.
+    let report_dir = dir.path().join("report");
+    crate::ablation::report_cmd(&crate::ablation::ReportArgs {
+        runs: vec![run.clone()],
+        data: Some(root.clone()),
+        out: report_dir.clone(),
+        baselines: false,
+        every: 1,
+        refine_pose: 0,
+        flip_average: true,
+        device: "cpu".into(),
+    })
+    .unwrap();
+    let js: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(report_dir.join("tables.json")).unwrap())
+            .unwrap();
+    let rows = js["table1_table3_measured"].as_array().unwrap();
+    assert_eq!(rows.len(), 2, "{rows:?}");
+    let name = &model.cfg.run.name;
+    assert_eq!(rows[0]["variant"], name.as_str());
+    let flip_row = format!(
+        "{}{}",
+        crate::report::label(name),
+        crate::report::FLIP_SUFFIX
+    );
+    assert_eq!(rows[1]["variant"], flip_row.as_str());
+    let abs_rel = |r: &serde_json::Value| r["depth"]["ok"]["abs_rel"].as_f64().unwrap();
+    let (plain, flipped) = (abs_rel(&rows[0]), abs_rel(&rows[1]));
+    assert!(flipped.is_finite() && flipped != plain, "{plain} {flipped}");
+    let ate = |r: &serde_json::Value| r["pose"]["ok"]["01"]["mean"].as_f64().unwrap();
+    assert!(ate(&rows[1]).is_finite() && ate(&rows[0]).is_finite());
+    let flipped_pngs =
+        crate::eval::seq::list_files(&run.join("eval_flip/depth/01"), "png").unwrap();
+    assert_eq!(flipped_pngs.len(), 10);
+    let md = std::fs::read_to_string(report_dir.join("report.md")).unwrap();
+    assert!(md.contains("## Flip averaging"), "{md}");
 }
 
 /// Sets one option of a config.
