@@ -301,7 +301,7 @@ impl FlowProbe {
         let pairs: Vec<(usize, usize)> = arr
             .sources
             .iter()
-            .flat_map(|&(src, _)| {
+            .flat_map(|&src| {
                 starts.iter().flat_map(move |&s0| {
                     (0..arr.count)
                         .map(move |i| (s0 + (arr.first + i) as usize, s0 + (src + i) as usize))

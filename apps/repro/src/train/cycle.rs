@@ -136,9 +136,9 @@ pub(crate) struct Arrangement {
     /// First target frame of each snippet, and the number of targets.
     pub(crate) first: i64,
     pub(crate) count: i64,
-    /// Each source view: its first frame, and whether it lies before its target (the pair poses
-    /// relating them are then inverted). Target `first + i` takes source `frame + i`.
-    pub(crate) sources: Vec<(i64, bool)>,
+    /// Each source view's first frame: target `first + i` takes source `frame + i` (a source before
+    /// its target, `frame < first`, is related to it by inverted pair poses).
+    pub(crate) sources: Vec<i64>,
     /// The view whose reconstruction the discriminator judges and the backward half takes as Î_pre.
     synth: usize,
 }
@@ -150,7 +150,7 @@ impl Arrangement {
             Target::Pair => Arrangement {
                 first: 0,
                 count: l - 1,
-                sources: vec![(1, false)],
+                sources: vec![1],
                 synth: 0,
             },
             // The centre frame c from every other frame of the snippet, nearest first: c-1
@@ -161,9 +161,7 @@ impl Arrangement {
                 Arrangement {
                     first: c,
                     count: 1,
-                    sources: (1..=c)
-                        .flat_map(|d| [(c - d, true), (c + d, false)])
-                        .collect(),
+                    sources: (1..=c).flat_map(|d| [c - d, c + d]).collect(),
                     synth: 1,
                 }
             }
@@ -222,12 +220,12 @@ fn forward_half(
                 sources: arr
                     .sources
                     .iter()
-                    .map(|&(s, _)| lv.frames(s, arr.count))
+                    .map(|&s| lv.frames(s, arr.count))
                     .collect(),
                 masks: arr
                     .sources
                     .iter()
-                    .map(|&(s, _)| lv.masks(arr.mask(s), arr.count))
+                    .map(|&s| lv.masks(arr.mask(s), arr.count))
                     .collect(),
             })
         })
@@ -246,7 +244,8 @@ fn forward_half(
 pub(crate) fn source_transforms(arr: &Arrangement, t_pairs: &Tensor) -> Result<Vec<Tensor>> {
     arr.sources
         .iter()
-        .map(|&(src, inverse)| {
+        .map(|&src| {
+            let inverse = src < arr.first;
             let (lo, hi) = if inverse {
                 (src, arr.first)
             } else {
@@ -343,7 +342,7 @@ fn feature_reconstruction(
     let depth = lv.depth(arr.first, arr.count, &cfg.recipe)?;
     let k = lv.k(arr.count);
     let mut temporal = Vec::with_capacity(arr.sources.len());
-    for (&(src, _), t) in arr.sources.iter().zip(source_transforms(arr, t_pairs)?) {
+    for (&src, t) in arr.sources.iter().zip(source_transforms(arr, t_pairs)?) {
         let rec = reconstruct(&pick(src, arr.count), &depth, &t, &k)?;
         temporal.push(feature_reconstruction_loss(
             &rec.warped,
@@ -414,7 +413,7 @@ fn point_cloud_loss(
             ..IcpOptions::default()
         };
         let mut per_source = Vec::with_capacity(arr.sources.len());
-        for (&(src, _), t) in arr.sources.iter().zip(&transforms) {
+        for (&src, t) in arr.sources.iter().zip(&transforms) {
             let source = cloud(lv.depth(src, arr.count, &cfg.recipe)?, &k)?;
             let r = t.narrow(1, 0, 3).narrow(2, 0, 3);
             let moved =
@@ -482,7 +481,7 @@ fn backward_half(
 ) -> Result<Backward> {
     let (arr, levels, fwd) = (&f.arr, &f.levels, &f.half);
     let x = &cfg.experimental;
-    let (cur, n) = (arr.sources[arr.synth].0, arr.count);
+    let (cur, n) = (arr.sources[arr.synth], arr.count);
     // Î_pre enters the backward half as data (detached) unless configured otherwise.
     let input: Vec<Tensor> = fwd
         .warped
@@ -570,7 +569,7 @@ fn backward_pose(
         let depth = f.pose_depth.as_ref().map(|d| {
             let s = d.size();
             let frames = |i: i64| d.narrow(1, i, count).reshape([b * count, 1, s[3], s[4]]);
-            Tensor::stack(&[frames(first), frames(f.arr.sources[f.arr.synth].0)], 1)
+            Tensor::stack(&[frames(first), frames(f.arr.sources[f.arr.synth])], 1)
         });
         let out = pose
             .forward_with(&pairs, depth.as_ref(), train_bn, true)

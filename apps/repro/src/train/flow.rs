@@ -83,7 +83,7 @@ pub fn flow_forward(
                 let target = lv.frames(arr.first, n);
                 let d_tgt = lv.depth(arr.first, n, &cfg.recipe)?;
                 let (mut image, mut other, mut fw, mut bw) = (vec![], vec![], vec![], vec![]);
-                for (&(src, _), t) in arr.sources.iter().zip(&transforms) {
+                for (&src, t) in arr.sources.iter().zip(&transforms) {
                     let source = lv.frames(src, n);
                     let d_src = lv.depth(src, n, &cfg.recipe)?;
                     fw.push(rigid_flow(&d_tgt, t, &k)?);

@@ -562,10 +562,7 @@ fn centre_target_chains_the_pair_poses_of_far_sources() {
     use super::recipe::Target;
     let arr = Arrangement::new(Target::Centre, 5);
     assert_eq!((arr.first, arr.count), (2, 1));
-    assert_eq!(
-        arr.sources,
-        vec![(1, true), (3, false), (0, true), (4, false)]
-    );
+    assert_eq!(arr.sources, vec![1, 3, 0, 4]);
     let pairs: Vec<Tensor> = (0..4)
         .map(|i| {
             let mut m = [0.0f32; 16];
@@ -586,7 +583,7 @@ fn centre_target_chains_the_pair_poses_of_far_sources() {
     assert_eq!(tx, vec![-2.0, 3.0, -3.0, 7.0]);
     // Three frames keep monodepth2's two neighbours.
     let arr3 = Arrangement::new(Target::Centre, 3);
-    assert_eq!(arr3.sources, vec![(0, true), (2, false)]);
+    assert_eq!(arr3.sources, vec![0, 2]);
 }
 
 /// `depth_unit = "learned"`: the level head starts at zero, so the first step's losses are the
