@@ -70,7 +70,7 @@ mod tests {
     use super::*;
     use crate::eval::Model;
     use crate::train::config::TrainConfig;
-    use fogvo_warp::cpu::pose_vec_to_matrix;
+    use fogvo_warp::cpu::{matrix_to_pose_vec, pose_vec_to_matrix};
     use nalgebra::Matrix4;
     use proptest::prelude::*;
     use std::path::Path;
@@ -149,6 +149,25 @@ mod tests {
             max_diff(&g, &p, false) > 1e-6,
             "the average changed nothing"
         );
+        // Each averaged motion is (g + M g_flipped) / 2 of the plain net's 6-vectors.
+        for ((pm, gm), gfm) in p
+            .iter()
+            .flatten()
+            .zip(g.iter().flatten())
+            .zip(gf.iter().flatten())
+        {
+            let (a, b) = (
+                matrix_to_pose_vec(gm),
+                mirror_pose_vec(&matrix_to_pose_vec(gfm)),
+            );
+            let got = matrix_to_pose_vec(pm);
+            for k in 0..6 {
+                assert!(
+                    (got[k] - 0.5 * (a[k] + b[k])).abs() < 1e-9,
+                    "{got:?} {a:?} {b:?}"
+                );
+            }
+        }
 
         let d = avg.depth(&frames).unwrap();
         let df = avg.depth(&flipped).unwrap();
