@@ -891,6 +891,7 @@ depth.astype(np.float32).tofile(out)
 
     #[test]
     fn eigen_eval_of_a_random_model_on_a_one_frame_raw_tree() {
+        let _guard = crate::train::tests::rng_lock(); // the model's build seeds libtorch's generator
         let dir = tempfile::tempdir().unwrap();
         let root = dir.path().join("raw");
         raw_tree(&root);

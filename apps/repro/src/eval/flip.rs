@@ -96,7 +96,7 @@ mod tests {
         assert!(average_flipped_disparity(&a, &b).is_err());
     }
 
-    fn tiny_model(flip_average: bool) -> Model {
+    fn tiny_model() -> Model {
         let configs = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
         let mut cfg = TrainConfig::load(&configs.join("demo.toml")).unwrap();
         cfg.data.height = 64;
@@ -104,23 +104,31 @@ mod tests {
         cfg.run.device = "cpu".into();
         // Random pose init (the configs' zero-weight last layer gives every pair one symmetric motion).
         cfg.recipe.initial_pose.clear();
-        tch::manual_seed(3);
-        Model {
-            flip_average,
-            ..Model::untrained(cfg, Device::Cpu).unwrap()
-        }
+        Model::untrained(cfg, Device::Cpu).unwrap()
     }
 
     /// The averaged estimator is mirror-equivariant: on the flipped frames it gives exactly the
     /// mirrored motions and the flipped depth (a random net is not, so the test can fail), and the
     /// plain net's motions of the frames and of the flipped frames average to it.
+    /// One net serves as both estimators (two builds would race other tests for libtorch's
+    /// process-wide generator and could differ), and the test holds the generator's lock.
     #[test]
     fn flip_averaged_predictions_are_mirror_equivariant() {
+        let _guard = crate::train::tests::rng_lock();
         tch::manual_seed(11);
         let frames = Tensor::rand([6, 3, 64, 96], (Kind::Float, Device::Cpu));
         let flipped = frames.flip([3]);
         let starts = [0, 1, 3];
-        let (plain, avg) = (tiny_model(false), tiny_model(true));
+        let mut model = tiny_model();
+        let mut run = |flip_average: bool, x: &Tensor| {
+            model.flip_average = flip_average;
+            (
+                model.window_motions(x, &starts, 3).unwrap(),
+                model.depth(x).unwrap(),
+            )
+        };
+        let ((p, d), (pf, df)) = (run(true, &frames), run(true, &flipped));
+        let ((g, gd), (gf, gdf)) = (run(false, &frames), run(false, &flipped));
         let max_diff = |a: &[Vec<Matrix4<f64>>], b: &[Vec<Matrix4<f64>>], mirror: bool| {
             let s = Matrix4::from_diagonal(&nalgebra::Vector4::new(-1.0, 1.0, 1.0, 1.0));
             a.iter()
@@ -132,15 +140,11 @@ mod tests {
                 })
                 .fold(0.0f64, f64::max)
         };
-        let p = avg.window_motions(&frames, &starts, 3).unwrap();
-        let pf = avg.window_motions(&flipped, &starts, 3).unwrap();
         assert!(
             max_diff(&p, &pf, true) < 1e-6,
             "{}",
             max_diff(&p, &pf, true)
         );
-        let g = plain.window_motions(&frames, &starts, 3).unwrap();
-        let gf = plain.window_motions(&flipped, &starts, 3).unwrap();
         assert!(
             max_diff(&g, &gf, true) > 1e-5,
             "a random net is already symmetric"
@@ -169,14 +173,8 @@ mod tests {
             }
         }
 
-        let d = avg.depth(&frames).unwrap();
-        let df = avg.depth(&flipped).unwrap();
         let asym = |a: &Tensor, b: &Tensor| (a - b.flip([3])).abs().max().double_value(&[]);
         assert!(asym(&d, &df) < 1e-4 * d.abs().max().double_value(&[]));
-        let (g, gf) = (
-            plain.depth(&frames).unwrap(),
-            plain.depth(&flipped).unwrap(),
-        );
-        assert!(asym(&g, &gf) > 1e-3 * g.abs().max().double_value(&[]));
+        assert!(asym(&gd, &gdf) > 1e-3 * gd.abs().max().double_value(&[]));
     }
 }

@@ -299,6 +299,7 @@ mod tests {
     /// recovers the true one with the true depth.
     #[test]
     fn refinement_recovers_a_perturbed_motion_with_true_depth() {
+        let _guard = crate::train::tests::rng_lock();
         tch::manual_seed(3);
         let (h, w) = (64i64, 192i64);
         let k = Tensor::from_slice(&[110.0f32, 0.0, 96.0, 0.0, 110.0, 32.0, 0.0, 0.0, 1.0])

@@ -36,7 +36,8 @@ fn tiny(variant: &str) -> TrainConfig {
 }
 
 /// libtorch's dropout draws from one process-wide generator that the trainer re-seeds every step:
-/// tests that train hold this lock so that parallel tests do not interleave their draws.
+/// tests that train, seed it or build nets (which seeds it per net) hold this lock so that parallel
+/// tests do not interleave their draws.
 static TORCH_RNG: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 pub(crate) fn rng_lock() -> std::sync::MutexGuard<'static, ()> {
