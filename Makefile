@@ -95,17 +95,27 @@ demo: build
 # sizes and schedule from configs/synthetic-cpu.toml (small networks, 600 steps) and only its [method]
 # from configs/<variant>.toml; PAPER=1 trains the paper-size networks of configs/<variant>.toml instead
 # (20000 steps; meant for a GPU, DEVICE=cuda). SYNTH_STEPS=N overrides the number of steps.
+# SEEDS="0 1 2" trains the ablation once per seed (into $(SYNTH_OUT)/seed-N) and writes Tables 1 and 3
+# over the seeds, with the variants' seed-paired ordering, to $(SYNTH_OUT)/seeds (`repro seeds`).
 SYNTH_DATA := data/synth
 SYNTH_OUT := runs/synthetic
 SYNTH_STEPS ?=
 DEVICE ?= auto
 PAPER ?=
+SEEDS ?=
 SYNTH_BASE := $(if $(PAPER),,--base configs/synthetic-cpu.toml)
+SYNTH_ABLATION := $(REPRO) ablation --configs configs $(SYNTH_BASE) --data $(SYNTH_DATA) --device $(DEVICE) --baselines --refine-pose 50 --flip-average --resume --quiet $(if $(SYNTH_STEPS),--steps $(SYNTH_STEPS))
 
 reproduce-synthetic: build
 	$(REPRO) synth --out $(SYNTH_DATA) --trajectory kitti --frames 300 --size 128x416
-	$(REPRO) ablation --configs configs $(SYNTH_BASE) --data $(SYNTH_DATA) --out $(SYNTH_OUT) --device $(DEVICE) --baselines --refine-pose 50 --flip-average --resume --quiet $(if $(SYNTH_STEPS),--steps $(SYNTH_STEPS))
+ifeq ($(strip $(SEEDS)),)
+	$(SYNTH_ABLATION) --out $(SYNTH_OUT)
 	@echo "tables: $(SYNTH_OUT)/tables.md, report: $(SYNTH_OUT)/report.md"
+else
+	@set -e; for s in $(SEEDS); do echo "== seed $$s"; $(SYNTH_ABLATION) --seed $$s --out $(SYNTH_OUT)/seed-$$s; done
+	$(REPRO) seeds $(foreach s,$(SEEDS),--tables $(SYNTH_OUT)/seed-$(s)) --out $(SYNTH_OUT)/seeds
+	@echo "over seeds: $(SYNTH_OUT)/seeds/seeds.md; each seed: $(SYNTH_OUT)/seed-N/report.md"
+endif
 
 clean:
 	$(CARGO) clean

@@ -40,6 +40,10 @@ pub struct AblationArgs {
     /// Device (overrides run.device).
     #[arg(long)]
     pub device: Option<String>,
+    /// Seed of every variant (overrides each config's `[run] seed`; `repro seeds` combines the
+    /// tables of several seeds).
+    #[arg(long)]
+    pub seed: Option<u64>,
     /// Folder of torchvision weights.
     #[arg(long)]
     pub weights: Option<PathBuf>,
@@ -169,7 +173,7 @@ pub fn ablation(a: &AblationArgs) -> Result<()> {
             epochs: None,
             resume: a.resume,
             weights: a.weights.clone(),
-            seed: None,
+            seed: a.seed,
             quiet: a.quiet,
         };
         eprintln!(
@@ -259,12 +263,18 @@ fn evaluate_run(
 ) -> Evaluated {
     let every = settings.every;
     let refine = if flip { 0 } else { settings.refine };
+    // A failed run still names its seed (its config is written before training starts).
+    let seed = RunDir::open(&rec.run_dir)
+        .and_then(|rd| TrainConfig::load(&rd.config()))
+        .ok()
+        .map(|c| c.run.seed);
     let failed = |why: String| Evaluated {
         result: VariantResult {
             variant: rec.variant.clone(),
             depth: Outcome::Failed(why.clone()),
             pose: Outcome::Failed(why),
             trajectory: BTreeMap::new(),
+            seed,
         },
         poses: BTreeMap::new(),
         refined: BTreeMap::new(),
@@ -358,6 +368,7 @@ fn evaluate_run(
             },
             pose,
             trajectory: trajectories(&poses),
+            seed: Some(model.cfg.run.seed),
         },
         poses,
         refined,
@@ -460,6 +471,7 @@ fn build_report(
             depth,
             pose: Outcome::NotApplicable,
             trajectory: BTreeMap::new(),
+            seed: None,
         });
         let mut ates = BTreeMap::new();
         let mut err = None;
@@ -486,6 +498,7 @@ fn build_report(
                 None => Outcome::Ok(ates),
             },
             trajectory: trajectories(&cv_poses),
+            seed: None,
         });
     }
     // Plots: trajectories per test sequence (Fig. 5), depth panel (Fig. 3/4), training curves.
@@ -613,6 +626,7 @@ fn build_report(
                             e.refined.iter().map(|(k, v)| (k.clone(), v.ate)).collect(),
                         ),
                         trajectory: trajectories(&e.refined),
+                        seed: e.result.seed,
                     }),
             )
             .collect(),

@@ -17,6 +17,7 @@ mod plots;
 #[cfg(test)]
 mod reliability;
 mod report;
+mod seeds;
 mod synth;
 mod train;
 
@@ -51,6 +52,8 @@ enum Command {
     Ablation(ablation::AblationArgs),
     /// Evaluate existing runs (optionally with trivial baselines) and write the tables and report.
     Report(ablation::ReportArgs),
+    /// Tables 1 and 3 over seeds (mean ± std) and the variants' seed-paired ordering, from each seed's tables.json.
+    Seeds(seeds::SeedsArgs),
     /// KITTI metrics without a trained run: `eval-traj`, `snippets`, `eval-snippets`, `eval-depth` (as fogvo-eval).
     #[command(flatten)]
     Metrics(fogvo_metrics::cli::EvalCommand),
@@ -118,6 +121,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
         Command::Export(args) => export::run(&args).map(|r| export::report(&args, &r)),
         Command::Ablation(args) => ablation::ablation(&args),
         Command::Report(args) => ablation::report_cmd(&args),
+        Command::Seeds(args) => seeds::run(&args).map(|md| print!("{md}")),
         Command::Metrics(cmd) => Ok(fogvo_metrics::cli::run(&cmd)?),
     }
 }

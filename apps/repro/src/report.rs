@@ -55,6 +55,10 @@ pub struct VariantResult {
     /// alignment), beyond the paper's tables; empty when not measured.
     #[serde(default)]
     pub trajectory: BTreeMap<String, TrajectoryMetrics>,
+    /// The run's `[run] seed` (`None` for rows that are not a trained run, such as the trivial
+    /// baselines, and in tables written before it was recorded); `repro seeds` pairs rows by it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seed: Option<u64>,
 }
 
 /// kitti-odom-eval's summary of a full trajectory.
@@ -625,6 +629,7 @@ mod tests {
                     depth: Outcome::Ok(scores(0.222)),
                     pose: Outcome::Ok(pose.clone()),
                     trajectory: BTreeMap::new(),
+                    seed: None,
                 },
                 // Its refined poses (`--refine-pose`) follow it in Table 4, not in Table 3.
                 VariantResult {
@@ -639,6 +644,7 @@ mod tests {
                         },
                     )])),
                     trajectory: BTreeMap::new(),
+                    seed: None,
                 },
             ],
             extra: vec![],
@@ -712,12 +718,14 @@ mod tests {
                             rpe_deg: 0.125,
                         },
                     )]),
+                    seed: Some(3),
                 },
                 VariantResult {
                     variant: "baseline".into(),
                     depth: Outcome::Failed("non-finite L_p at step 3".into()),
                     pose: Outcome::Failed("non-finite L_p at step 3".into()),
                     trajectory: BTreeMap::new(),
+                    seed: None,
                 },
             ],
             extra: vec![VariantResult {
@@ -732,6 +740,7 @@ mod tests {
                     },
                 )])),
                 trajectory: BTreeMap::new(),
+                seed: None,
             }],
         };
         let md = tables_markdown(&inp);

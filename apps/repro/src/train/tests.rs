@@ -445,6 +445,9 @@ fn eval_of_a_few_step_checkpoint_writes_well_formed_files_and_metrics() {
         crate::report::FLIP_SUFFIX
     );
     assert_eq!(rows[1]["variant"], flip_row.as_str());
+    // Both rows record the run's seed (`repro seeds` pairs rows by it).
+    assert_eq!(rows[0]["seed"], model.cfg.run.seed);
+    assert_eq!(rows[1]["seed"], model.cfg.run.seed);
     let abs_rel = |r: &serde_json::Value| r["depth"]["ok"]["abs_rel"].as_f64().unwrap();
     let (plain, flipped) = (abs_rel(&rows[0]), abs_rel(&rows[1]));
     assert!(flipped.is_finite() && flipped != plain, "{plain} {flipped}");
