@@ -257,7 +257,7 @@ fn check_same_trivial(
 }
 
 /// The metric keys of the tables: the depth metrics, then `ate_<seq>`.
-fn metric_keys(sequences: &[String]) -> Vec<(String, String, bool)> {
+fn metric_keys(sequences: &[String]) -> Vec<Metric> {
     DEPTH_METRICS
         .iter()
         .map(|(k, t, hi)| (k.to_string(), t.to_string(), *hi))
@@ -345,161 +345,171 @@ fn paired(a: &[Sample], b: &[Sample], key: &str, higher_better: bool) -> Vec<(u6
     d
 }
 
-/// Writes `seeds.md` and `seeds.json` into `a.out`; returns the Markdown.
-pub fn run(a: &SeedsArgs) -> Result<String> {
-    let c = collect(&a.tables)?;
-    let keys = metric_keys(&c.sequences);
-    let xs =
-        |samples: &[Sample], k: &str| values_of(samples, k).map(|(_, x)| x).collect::<Vec<_>>();
-    let mut md = String::new();
-    let _ = writeln!(md, "# Over seeds\n");
-    let _ = writeln!(
+/// A metric: (key, column title, higher is better).
+type Metric = (String, String, bool);
+
+/// The values of `key` over the samples that have it.
+fn xs(samples: &[Sample], key: &str) -> Vec<f64> {
+    values_of(samples, key).map(|(_, x)| x).collect()
+}
+
+/// One table over seeds: a row per row name that has any of `keys`, each cell mean ± std.
+fn table_md(md: &mut String, title: &str, c: &Collected, keys: &[Metric], digits: usize) {
+    let _ = write!(md, "\n## {title}\n\n| Method | seeds |");
+    for (_, t, _) in keys {
+        let _ = write!(md, " {t} |");
+    }
+    let _ = writeln!(md, "\n|---|---|{}", "---|".repeat(keys.len()));
+    let has_any = |s: &[Sample]| {
+        s.iter()
+            .any(|x| keys.iter().any(|(k, _, _)| x.values.contains_key(k)))
+    };
+    for (row, samples) in c.rows.iter().filter(|(_, s)| has_any(s)) {
+        let _ = write!(md, "| {} | {} |", report::label(row), seeds_cell(samples));
+        for (k, _, _) in keys {
+            let _ = write!(md, " {} |", cell(&xs(samples, k), digits));
+        }
+        md.push('\n');
+    }
+}
+
+/// Each row's mean as a multiple of the trivial baselines' score (per-row prior, constant velocity).
+fn ratios_md(md: &mut String, c: &Collected, keys: &[Metric]) {
+    let trivial_of = |k: &str| c.trivial.iter().find_map(|(_, v)| v.get(k).copied());
+    let ratio_keys: Vec<_> = keys
+        .iter()
+        .filter(|(k, _, _)| k == "abs_rel" || k.starts_with("ate_"))
+        .filter_map(|(k, t, _)| trivial_of(k).map(|x| (k, t, x)))
+        .collect();
+    if ratio_keys.is_empty() {
+        return;
+    }
+    let _ = write!(
         md,
-        "From {} tables ({}). Test sequences {}, depth cap {} m. Each cell is the mean ± the sample standard deviation (n − 1) over the seeds that measured the row.\n",
-        a.tables.len(),
-        a.tables
+        "\n## Against the trivial baselines (mean over seeds / trivial score)\n\n| Method |"
+    );
+    for (_, t, x) in &ratio_keys {
+        let _ = write!(md, " {t} (trivial {x:.4}) |");
+    }
+    let _ = writeln!(md, "\n|---|{}", "---|".repeat(ratio_keys.len()));
+    for (row, samples) in &c.rows {
+        let _ = write!(md, "| {} |", report::label(row));
+        for (k, _, x) in &ratio_keys {
+            let v = xs(samples, k);
+            let _ = match v.is_empty() {
+                true => write!(md, " - |"),
+                false => write!(md, " {:.2}x |", mean_std(&v).0 / x),
+            };
+        }
+        md.push('\n');
+    }
+}
+
+/// One row against its reference, seed by seed: its Markdown cells and its JSON entry.
+fn ordering_row(
+    row: &str,
+    samples: &[Sample],
+    (ref_row, ref_samples): (&str, &[Sample]),
+    keys: &[&Metric],
+) -> (String, serde_json::Value) {
+    let mut seeds: Vec<u64> = Vec::new();
+    let mut cells = String::new();
+    let mut js = serde_json::Map::new();
+    for (k, t, hi) in keys {
+        let d = paired(samples, ref_samples, k, *hi);
+        if d.is_empty() {
+            cells.push_str(" - | - |");
+            continue;
+        }
+        seeds.extend(
+            d.iter()
+                .map(|(s, _)| *s)
+                .filter(|s| !seeds.contains(s))
+                .collect::<Vec<_>>(),
+        );
+        let diffs: Vec<f64> = d.iter().map(|(_, x)| *x).collect();
+        let better = diffs.iter().filter(|x| **x <= 0.0).count();
+        let digits = if k.starts_with("ate_") { 4 } else { 3 };
+        let _ = write!(
+            cells,
+            " {} | {better} of {} |",
+            signed(&diffs, digits),
+            diffs.len()
+        );
+        js.insert(
+            k.clone(),
+            serde_json::json!({"diff": stat_json(&diffs), "at_least_as_good": better, "title": t}),
+        );
+    }
+    seeds.sort_unstable();
+    let seed_list = match seeds.is_empty() {
+        true => "none (seeds unknown)".to_string(),
+        false => seeds
             .iter()
-            .map(|p| format!("`{}`", tables_path(p).display()))
+            .map(|s| s.to_string())
             .collect::<Vec<_>>()
             .join(", "),
-        c.sequences.join(", "),
-        c.cap
-    );
-    let _ = writeln!(md, "## Table 1 over seeds (depth)\n");
-    let _ = write!(md, "| Method | seeds |");
-    for (_, t, _) in &keys[..7] {
-        let _ = write!(md, " {t} |");
-    }
-    let _ = writeln!(md, "\n|---|---|{}", "---|".repeat(7));
-    for (row, samples) in c
-        .rows
-        .iter()
-        .filter(|(_, s)| s.iter().any(|x| x.values.contains_key("abs_rel")))
-    {
-        let _ = write!(md, "| {} | {} |", report::label(row), seeds_cell(samples));
-        for (k, _, _) in &keys[..7] {
-            let _ = write!(md, " {} |", cell(&xs(samples, k), 3));
-        }
-        md.push('\n');
-    }
-    let _ = writeln!(md, "\n## Table 3 over seeds (5-frame snippet ATE, m)\n");
-    let _ = write!(md, "| Method | seeds |");
-    for (_, t, _) in &keys[7..] {
-        let _ = write!(md, " {t} |");
-    }
-    let _ = writeln!(md, "\n|---|---|{}", "---|".repeat(keys.len() - 7));
-    for (row, samples) in c.rows.iter().filter(|(_, s)| {
-        s.iter()
-            .any(|x| keys[7..].iter().any(|(k, _, _)| x.values.contains_key(k)))
-    }) {
-        let _ = write!(md, "| {} | {} |", report::label(row), seeds_cell(samples));
-        for (k, _, _) in &keys[7..] {
-            let _ = write!(md, " {} |", cell(&xs(samples, k), 4));
-        }
-        md.push('\n');
-    }
-    // Against the trivial baselines: the mean as a multiple of the per-row prior and of constant velocity.
-    let trivial_of = |k: &str| c.trivial.iter().find_map(|(_, v)| v.get(k).copied());
-    let ratio_keys: Vec<_> = ["abs_rel".to_string()]
-        .into_iter()
-        .chain(c.sequences.iter().map(|s| format!("ate_{s}")))
-        .filter_map(|k| trivial_of(&k).map(|t| (k, t)))
-        .collect();
-    let title = |k: &str| {
-        keys.iter()
-            .find(|(x, _, _)| x == k)
-            .map(|(_, t, _)| t.clone())
-            .unwrap_or_default()
     };
-    if !ratio_keys.is_empty() {
-        let _ = writeln!(
-            md,
-            "\n## Against the trivial baselines (mean over seeds / trivial score)\n"
-        );
-        let _ = write!(md, "| Method |");
-        for (k, t) in &ratio_keys {
-            let _ = write!(md, " {} (trivial {t:.4}) |", title(k));
-        }
-        let _ = writeln!(md, "\n|---|{}", "---|".repeat(ratio_keys.len()));
-        for (row, samples) in &c.rows {
-            let _ = write!(md, "| {} |", report::label(row));
-            for (k, t) in &ratio_keys {
-                let v = xs(samples, k);
-                let _ = match v.is_empty() {
-                    true => write!(md, " - |"),
-                    false => write!(md, " {:.2}x |", mean_std(&v).0 / t),
-                };
-            }
-            md.push('\n');
-        }
-    }
-    // The ordering.
-    let order_keys: Vec<_> = keys
+    let md = format!(
+        "| {} | {} | {seed_list} |{cells}\n",
+        report::label(row),
+        report::label(ref_row)
+    );
+    let json =
+        serde_json::json!({"row": row, "reference": ref_row, "paired_seeds": seeds, "metrics": js});
+    (md, json)
+}
+
+/// The ordering section: every row that has a reference row, against it.
+fn ordering_md(
+    md: &mut String,
+    c: &Collected,
+    keys: &[Metric],
+    reference: &str,
+) -> Vec<serde_json::Value> {
+    let keys: Vec<&Metric> = keys
         .iter()
         .filter(|(k, _, _)| k == "abs_rel" || k.starts_with("ate_"))
         .collect();
     let _ = writeln!(
         md,
         "\n## Ordering against {} (paired by seed)\n\nΔ = row − reference over the seeds both measured (mean ± sample std of the per-seed differences); negative is better. \"at least as good\" counts the seeds with Δ ≤ 0.\n",
-        report::label(&a.reference)
+        report::label(reference)
     );
-    let _ = write!(md, "| Method | reference | paired seeds |");
-    for (_, t, _) in &order_keys {
-        let _ = write!(md, " Δ {t} | at least as good ({t}) |");
-    }
-    let _ = writeln!(md, "\n|---|---|---|{}", "---|---|".repeat(order_keys.len()));
-    let mut ordering = Vec::new();
-    for (row, samples) in &c.rows {
-        let Some((ref_row, ref_samples)) = reference_of(row, &a.reference, &c.rows) else {
-            continue;
-        };
-        let mut seeds: Vec<u64> = Vec::new();
-        let mut cells = String::new();
-        let mut js = serde_json::Map::new();
-        for (k, t, hi) in &order_keys {
-            let d = paired(samples, ref_samples, k, *hi);
-            if d.is_empty() {
-                let _ = write!(cells, " - | - |");
-                continue;
-            }
-            for (s, _) in &d {
-                if !seeds.contains(s) {
-                    seeds.push(*s);
-                }
-            }
-            let diffs: Vec<f64> = d.iter().map(|(_, x)| *x).collect();
-            let better = diffs.iter().filter(|x| **x <= 0.0).count();
-            let digits = if k.starts_with("ate_") { 4 } else { 3 };
-            let _ = write!(
-                cells,
-                " {} | {better} of {} |",
-                signed(&diffs, digits),
-                diffs.len()
-            );
-            js.insert(
-                k.clone(),
-                serde_json::json!({"diff": stat_json(&diffs), "at_least_as_good": better, "title": t}),
-            );
-        }
-        seeds.sort_unstable();
+    let pairs: Vec<_> = c
+        .rows
+        .iter()
+        .filter_map(|(row, s)| reference_of(row, reference, &c.rows).map(|r| (row, s, r)))
+        .collect();
+    if pairs.is_empty() {
         let _ = writeln!(
             md,
-            "| {} | {} | {} |{cells}",
-            report::label(row),
-            report::label(ref_row),
-            if seeds.is_empty() {
-                "none (seeds unknown)".to_string()
-            } else {
-                seeds
-                    .iter()
-                    .map(|s| s.to_string())
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            }
+            "No row has a reference row here (`{reference}`, or its \"+ flip average\" / \"+ rotation refinement\" row): nothing to order. `--reference` names another config."
         );
-        ordering.push(serde_json::json!({"row": row, "reference": ref_row, "paired_seeds": seeds, "metrics": js}));
+        return Vec::new();
     }
-    let rows_json: Vec<_> = c
+    let _ = write!(md, "| Method | reference | paired seeds |");
+    for (_, t, _) in &keys {
+        let _ = write!(md, " Δ {t} | at least as good ({t}) |");
+    }
+    let _ = writeln!(md, "\n|---|---|---|{}", "---|---|".repeat(keys.len()));
+    let mut out = Vec::new();
+    for (row, samples, (ref_row, ref_samples)) in pairs {
+        let (line, json) = ordering_row(row, samples, (ref_row, ref_samples), &keys);
+        md.push_str(&line);
+        out.push(json);
+    }
+    out
+}
+
+/// `seeds.json`: every row's statistics, the trivial baselines and the ordering.
+fn seeds_json(
+    a: &SeedsArgs,
+    c: &Collected,
+    keys: &[Metric],
+    ordering: Vec<serde_json::Value>,
+) -> serde_json::Value {
+    let rows: Vec<_> = c
         .rows
         .iter()
         .map(|(row, samples)| {
@@ -518,15 +528,44 @@ pub fn run(a: &SeedsArgs) -> Result<String> {
             })
         })
         .collect();
-    let json = serde_json::json!({
+    serde_json::json!({
         "tables": a.tables.iter().map(|p| tables_path(p).display().to_string()).collect::<Vec<_>>(),
         "sequences": c.sequences,
         "cap_m": c.cap,
         "reference": a.reference,
-        "rows": rows_json,
+        "rows": rows,
         "trivial_baselines": c.trivial.iter().map(|(n, v)| serde_json::json!({"row": n, "values": v})).collect::<Vec<_>>(),
         "ordering": ordering,
-    });
+    })
+}
+
+/// Writes `seeds.md` and `seeds.json` into `a.out`; returns the Markdown.
+pub fn run(a: &SeedsArgs) -> Result<String> {
+    let c = collect(&a.tables)?;
+    let keys = metric_keys(&c.sequences);
+    let files: Vec<_> = a
+        .tables
+        .iter()
+        .map(|p| format!("`{}`", tables_path(p).display()))
+        .collect();
+    let mut md = format!(
+        "# Over seeds\n\nFrom {} tables ({}). Test sequences {}, depth cap {} m. Each cell is the mean ± the sample standard deviation (n − 1) over the seeds that measured the row.\n",
+        a.tables.len(),
+        files.join(", "),
+        c.sequences.join(", "),
+        c.cap
+    );
+    table_md(&mut md, "Table 1 over seeds (depth)", &c, &keys[..7], 3);
+    table_md(
+        &mut md,
+        "Table 3 over seeds (5-frame snippet ATE, m)",
+        &c,
+        &keys[7..],
+        4,
+    );
+    ratios_md(&mut md, &c, &keys);
+    let ordering = ordering_md(&mut md, &c, &keys, &a.reference);
+    let json = seeds_json(a, &c, &keys, ordering);
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     write_atomic(&a.out.join("seeds.md"), md.as_bytes())?;
     write_atomic(
@@ -739,6 +778,21 @@ mod tests {
             "{md}"
         );
         assert!(md.contains("| +0.0063 ± 0.0031 | 0 of 3 |"), "{md}");
+        // A reference that no table has: the tables, and a line instead of an ordering.
+        let md = run(&SeedsArgs {
+            tables: vec![dir.path().join("c0"), dir.path().join("c1")],
+            out: out.clone(),
+            reference: "cycle".into(),
+        })
+        .unwrap();
+        assert!(
+            md.contains("| Proposed complete method | 0, 1 | 0.280 ± 0.042 |"),
+            "{md}"
+        );
+        assert!(
+            md.contains("nothing to order") && !md.contains("| Method | reference |"),
+            "{md}"
+        );
     }
 
     #[test]
