@@ -12,7 +12,7 @@ use crate::eval::{self, DepthEvalOptions, Model, PoseResult};
 use crate::plots::{self, Rgb, Series};
 use crate::report::{self, ABLATION_ROWS, Outcome, TableInputs, VariantResult};
 use crate::train::config::TrainConfig;
-use crate::train::rundir::{RunDir, read_jsonl, write_atomic};
+use crate::train::rundir::{read_jsonl, write_atomic};
 use crate::train::{self, TrainArgs};
 
 /// `repro ablation` arguments.
@@ -206,7 +206,7 @@ pub fn ablation(a: &AblationArgs) -> Result<()> {
 pub fn report_cmd(a: &ReportArgs) -> Result<()> {
     let mut records = Vec::new();
     for r in &a.runs {
-        let cfg = TrainConfig::load(&RunDir::open(r)?.config())?;
+        let cfg = TrainConfig::of_run(r)?;
         records.push(RunRecord {
             variant: cfg.run.name.clone(),
             run_dir: r.clone(),
@@ -263,18 +263,14 @@ fn evaluate_run(
 ) -> Evaluated {
     let every = settings.every;
     let refine = if flip { 0 } else { settings.refine };
-    // A failed run still names its seed (its config is written before training starts).
-    let seed = RunDir::open(&rec.run_dir)
-        .and_then(|rd| TrainConfig::load(&rd.config()))
-        .ok()
-        .map(|c| c.run.seed);
     let failed = |why: String| Evaluated {
         result: VariantResult {
             variant: rec.variant.clone(),
             depth: Outcome::Failed(why.clone()),
             pose: Outcome::Failed(why),
             trajectory: BTreeMap::new(),
-            seed,
+            // A failed run still names its seed (its config is written before training starts).
+            seed: TrainConfig::of_run(&rec.run_dir).ok().map(|c| c.run.seed),
         },
         poses: BTreeMap::new(),
         refined: BTreeMap::new(),
@@ -439,13 +435,13 @@ fn build_report(
         (Some(d), _) => d.to_path_buf(),
         (None, Some(c)) => PathBuf::from(&c.data.root),
         (None, None) => {
-            let cfg = TrainConfig::load(&RunDir::open(&records[0].run_dir)?.config());
+            let cfg = TrainConfig::of_run(&records[0].run_dir);
             PathBuf::from(cfg.map(|c| c.data.root).unwrap_or_default())
         }
     };
     let base_cfg = match &cfg0 {
         Some(c) => c.clone(),
-        None => TrainConfig::load(&RunDir::open(&records[0].run_dir)?.config())?,
+        None => TrainConfig::of_run(&records[0].run_dir)?,
     };
     let seqs = base_cfg.data.test_sequences.clone();
     let mut extra = Vec::new();

@@ -265,15 +265,18 @@ fn f3(x: f64) -> String {
     format!("{x:.3}")
 }
 
+/// The seven depth metrics in Table 1's column order: abs_rel, sq_rel, rmse, rmse_log, a1, a2, a3.
+pub fn depth_values(e: &fogvo_metrics::depth::DepthErrors) -> [f64; 7] {
+    [e.abs_rel, e.sq_rel, e.rmse, e.rmse_log, e.a1, e.a2, e.a3]
+}
+
 fn depth_cells(d: &Outcome<DepthScores>) -> String {
     match d {
-        Outcome::Ok(DepthScores { errors: e, .. }) => {
-            [e.abs_rel, e.sq_rel, e.rmse, e.rmse_log, e.a1, e.a2, e.a3]
-                .iter()
-                .map(|v| f3(*v))
-                .collect::<Vec<_>>()
-                .join(" | ")
-        }
+        Outcome::Ok(DepthScores { errors: e, .. }) => depth_values(e)
+            .iter()
+            .map(|v| f3(*v))
+            .collect::<Vec<_>>()
+            .join(" | "),
         Outcome::Failed(why) => {
             let mut cells = vec![format!(
                 "failed: {}",

@@ -22,7 +22,6 @@ use serde::Deserialize;
 use crate::fsutil::write_atomic;
 use crate::report::{self, ABLATION_ROWS, FLIP_SUFFIX, Outcome, REFINED_SUFFIX, VariantResult};
 use crate::train::config::TrainConfig;
-use crate::train::rundir::RunDir;
 
 /// `repro seeds` arguments.
 #[derive(clap::Args, Debug)]
@@ -39,7 +38,7 @@ pub struct SeedsArgs {
     pub reference: String,
 }
 
-/// The depth metrics in Table 1's order: (key, column title, higher is better).
+/// The depth metrics in Table 1's order ([`report::depth_values`]): (key, column title, higher is better).
 const DEPTH_METRICS: [(&str, &str, bool); 7] = [
     ("abs_rel", "Abs Rel", false),
     ("sq_rel", "Sq Rel", false),
@@ -70,7 +69,7 @@ struct Sample {
 }
 
 /// Mean and sample standard deviation (`None` for one value) of `xs`.
-pub fn mean_std(xs: &[f64]) -> (f64, Option<f64>) {
+fn mean_std(xs: &[f64]) -> (f64, Option<f64>) {
     let n = xs.len() as f64;
     let mean = xs.iter().sum::<f64>() / n;
     let std = (xs.len() > 1)
@@ -82,9 +81,7 @@ pub fn mean_std(xs: &[f64]) -> (f64, Option<f64>) {
 fn row_values(r: &VariantResult) -> BTreeMap<String, f64> {
     let mut v = BTreeMap::new();
     if let Outcome::Ok(d) = &r.depth {
-        let e = &d.errors;
-        let xs = [e.abs_rel, e.sq_rel, e.rmse, e.rmse_log, e.a1, e.a2, e.a3];
-        for ((k, _, _), x) in DEPTH_METRICS.iter().zip(xs) {
+        for ((k, _, _), x) in DEPTH_METRICS.iter().zip(report::depth_values(&d.errors)) {
             v.insert(k.to_string(), x);
         }
     }
@@ -125,8 +122,9 @@ fn split_row(variant: &str) -> (String, &'static str) {
 fn seed_of(r: &VariantResult, dir: &Path) -> Option<u64> {
     r.seed.or_else(|| {
         let (name, _) = split_row(&r.variant);
-        let rd = RunDir::open(&dir.join(name)).ok()?;
-        TrainConfig::load(&rd.config()).ok().map(|c| c.run.seed)
+        TrainConfig::of_run(&dir.join(name))
+            .ok()
+            .map(|c| c.run.seed)
     })
 }
 
@@ -297,11 +295,7 @@ fn seeds_cell(samples: &[Sample]) -> String {
     known.sort_unstable();
     let unknown = samples.iter().filter(|s| s.seed.is_none()).count();
     let failed = samples.iter().filter(|s| s.failed.is_some()).count();
-    let mut out = known
-        .iter()
-        .map(|s| s.to_string())
-        .collect::<Vec<_>>()
-        .join(", ");
+    let mut out = seed_list(&known);
     if unknown > 0 {
         let _ = write!(
             out,
@@ -348,6 +342,20 @@ fn paired(a: &[Sample], b: &[Sample], key: &str, higher_better: bool) -> Vec<(u6
 /// A metric: (key, column title, higher is better).
 type Metric = (String, String, bool);
 
+/// The headline metrics (AbsRel and the ATEs), which the ratios and the ordering report.
+fn is_headline((k, _, _): &Metric) -> bool {
+    k == "abs_rel" || k.starts_with("ate_")
+}
+
+/// "0, 1, 2".
+fn seed_list<'a>(seeds: impl IntoIterator<Item = &'a u64>) -> String {
+    seeds
+        .into_iter()
+        .map(|s| s.to_string())
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
 /// The values of `key` over the samples that have it.
 fn xs(samples: &[Sample], key: &str) -> Vec<f64> {
     values_of(samples, key).map(|(_, x)| x).collect()
@@ -378,7 +386,7 @@ fn ratios_md(md: &mut String, c: &Collected, keys: &[Metric]) {
     let trivial_of = |k: &str| c.trivial.iter().find_map(|(_, v)| v.get(k).copied());
     let ratio_keys: Vec<_> = keys
         .iter()
-        .filter(|(k, _, _)| k == "abs_rel" || k.starts_with("ate_"))
+        .filter(|m| is_headline(m))
         .filter_map(|(k, t, _)| trivial_of(k).map(|x| (k, t, x)))
         .collect();
     if ratio_keys.is_empty() {
@@ -412,7 +420,7 @@ fn ordering_row(
     (ref_row, ref_samples): (&str, &[Sample]),
     keys: &[&Metric],
 ) -> (String, serde_json::Value) {
-    let mut seeds: Vec<u64> = Vec::new();
+    let mut seeds = std::collections::BTreeSet::new();
     let mut cells = String::new();
     let mut js = serde_json::Map::new();
     for (k, t, hi) in keys {
@@ -421,12 +429,7 @@ fn ordering_row(
             cells.push_str(" - | - |");
             continue;
         }
-        seeds.extend(
-            d.iter()
-                .map(|(s, _)| *s)
-                .filter(|s| !seeds.contains(s))
-                .collect::<Vec<_>>(),
-        );
+        seeds.extend(d.iter().map(|(s, _)| *s));
         let diffs: Vec<f64> = d.iter().map(|(_, x)| *x).collect();
         let better = diffs.iter().filter(|x| **x <= 0.0).count();
         let digits = if k.starts_with("ate_") { 4 } else { 3 };
@@ -441,17 +444,12 @@ fn ordering_row(
             serde_json::json!({"diff": stat_json(&diffs), "at_least_as_good": better, "title": t}),
         );
     }
-    seeds.sort_unstable();
-    let seed_list = match seeds.is_empty() {
+    let paired_seeds = match seeds.is_empty() {
         true => "none (seeds unknown)".to_string(),
-        false => seeds
-            .iter()
-            .map(|s| s.to_string())
-            .collect::<Vec<_>>()
-            .join(", "),
+        false => seed_list(&seeds),
     };
     let md = format!(
-        "| {} | {} | {seed_list} |{cells}\n",
+        "| {} | {} | {paired_seeds} |{cells}\n",
         report::label(row),
         report::label(ref_row)
     );
@@ -467,10 +465,7 @@ fn ordering_md(
     keys: &[Metric],
     reference: &str,
 ) -> Vec<serde_json::Value> {
-    let keys: Vec<&Metric> = keys
-        .iter()
-        .filter(|(k, _, _)| k == "abs_rel" || k.starts_with("ate_"))
-        .collect();
+    let keys: Vec<&Metric> = keys.iter().filter(|m| is_headline(m)).collect();
     let _ = writeln!(
         md,
         "\n## Ordering against {} (paired by seed)\n\nΔ = row − reference over the seeds both measured (mean ± sample std of the per-seed differences); negative is better. \"at least as good\" counts the seeds with Δ ≤ 0.\n",
@@ -587,6 +582,7 @@ fn signed(xs: &[f64], digits: usize) -> String {
 mod tests {
     use super::*;
     use crate::report::{AteScore, DepthScores, TableInputs};
+    use crate::train::rundir::RunDir;
 
     fn row(variant: &str, seed: Option<u64>, abs_rel: f64, ate: [f64; 2]) -> VariantResult {
         VariantResult {

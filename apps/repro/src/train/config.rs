@@ -456,6 +456,11 @@ impl TrainConfig {
         Ok(cfg)
     }
 
+    /// The config of the run folder `run` (its `config.toml`, read and validated).
+    pub fn of_run(run: &Path) -> Result<Self> {
+        Self::load(&crate::train::rundir::RunDir::open(run)?.config())
+    }
+
     /// Reads and validates `path`.
     pub fn load(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path)
