@@ -77,7 +77,8 @@ bench: setup
 	$(CARGO) bench --workspace
 
 # `make demo`: render the embedded world driven along KITTI's trajectories (the first 300 frames of each of
-# 00-10 at 64x192, KITTI-like light, fog beta 0.02) if absent, train the
+# 00-10 at 64x192, KITTI-like light, fog beta 0.02, the tent antialiasing: at 64x192 it leaves 10 % less
+# photometric residual than the faster quincunx default, docs/SYNTH.md "Speed") if absent, train the
 # complete method with tiny networks on the CPU (configs/demo.toml), evaluate it (its networks alone, with
 # its rotations refined photometrically: --refine-pose, and with test-time flip averaging: --flip-average)
 # beside two trivial baselines and write runs/demo/report.md (tables, plots).
@@ -86,7 +87,7 @@ DEMO_DATA := data/demo-kitti
 DEMO_OUT := runs/demo
 
 demo: build
-	$(REPRO) synth --out $(DEMO_DATA) --trajectory kitti --frames 300 --size 64x192 --quiet
+	$(REPRO) synth --out $(DEMO_DATA) --trajectory kitti --frames 300 --size 64x192 --antialias tent --quiet
 	$(REPRO) ablation --configs configs --variants demo --data $(DEMO_DATA) --out $(DEMO_OUT) --device cpu --baselines --refine-pose 50 --flip-average --quiet
 	@echo "demo report: $(DEMO_OUT)/report.md"
 

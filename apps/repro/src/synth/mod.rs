@@ -54,6 +54,7 @@ use serde::{Deserialize, Serialize};
 pub use illum::Illumination;
 pub use kitti::KittiTrajectory;
 pub use path::{CAMERA_HEIGHT, CamPose, CameraPath};
+pub use render::Antialias;
 pub use render::Camera;
 pub use scene::Scene;
 
@@ -208,6 +209,10 @@ pub struct SynthArgs {
     /// The same as `--illumination none`.
     #[arg(long)]
     pub no_illumination: bool,
+    /// Antialiasing: `quincunx` (2 rays per pixel) or `tent` (2x2 supersampling, 4 rays per pixel; the
+    /// pattern of worlds of revision 2).
+    #[arg(long, value_enum, default_value_t = Antialias::Quincunx)]
+    pub antialias: Antialias,
     /// Also write a sample picture (clear | foggy | depth of frame 0 of the first sequence) to this PNG.
     #[arg(long)]
     pub sample: Option<PathBuf>,
@@ -236,6 +241,8 @@ pub struct SynthConfig {
     pub right: bool,
     /// Illumination changes.
     pub illumination: Illumination,
+    /// How pixel colours are filtered from the rays around them.
+    pub antialias: Antialias,
     /// Revision of the world generator ([`WORLD_REVISION`]): a folder rendered by another revision is
     /// refused on resume (its settings lack it or differ), so an old world is never extended or used as
     /// the current one.
@@ -244,8 +251,9 @@ pub struct SynthConfig {
 
 /// The world generator's revision, recorded in [`SETTINGS`] and the manifest. 2: the KITTI-driven
 /// world's ground follows each pass's camera line (docs/SYNTH.md, "Ground following the path's
-/// height"); worlds written before have no revision.
-pub const WORLD_REVISION: u32 = 2;
+/// height"); worlds written before have no revision. 3: the antialiasing pattern is a setting
+/// (`--antialias`, quincunx by default; revision 2 rendered what `--antialias tent` renders).
+pub const WORLD_REVISION: u32 = 3;
 
 impl SynthConfig {
     /// The settings of `repro synth` arguments, with every limit checked (nothing is written yet).
@@ -279,6 +287,7 @@ impl SynthConfig {
             } else {
                 a.illumination
             },
+            antialias: a.antialias,
             revision: WORLD_REVISION,
         };
         cfg.validate()?;
@@ -346,7 +355,7 @@ impl SynthConfig {
 }
 
 /// The grid world's settings (the form the crate's tests use): `sequences` 00 .. N-1 on the street
-/// grid, `illumination` true = `hard`, false = `none`.
+/// grid, `illumination` true = `hard`, false = `none`, [`Antialias::Tent`].
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct WorldConfig {
     /// Number of sequences.
@@ -380,6 +389,8 @@ impl From<&WorldConfig> for SynthConfig {
             } else {
                 Illumination::None
             },
+            // The tests' small grid worlds keep the tent (docs/SYNTH.md, "Speed").
+            antialias: Antialias::Tent,
             revision: WORLD_REVISION,
         }
     }
@@ -431,6 +442,9 @@ pub struct Manifest {
     pub fog: String,
     /// Illumination change description.
     pub illumination: String,
+    /// Antialiasing pattern description.
+    #[serde(default)]
+    pub antialias: String,
     /// Depth PNG encoding.
     pub depth_format: String,
     /// Sequences.
@@ -586,6 +600,18 @@ fn claim_output(cfg: &SynthConfig, out: &Path) -> Result<()> {
     } else {
         None
     };
+    // Revision 3 only added the antialiasing setting: a revision-2 world is what `--antialias tent`
+    // renders, byte for byte, so it is read as that and can be resumed.
+    let recorded = recorded.map(|(path, mut old)| {
+        if let Some(o) = old.as_object_mut()
+            && o.get("revision") == Some(&serde_json::json!(2))
+            && !o.contains_key("antialias")
+        {
+            o.insert("antialias".into(), serde_json::json!("tent"));
+            o.insert("revision".into(), serde_json::json!(3));
+        }
+        (path, old)
+    });
     if let Some((path, old)) = recorded
         && old != want
     {
@@ -725,6 +751,7 @@ pub fn generate(cfg: &SynthConfig, out: &Path, progress: bool) -> Result<Manifes
         camera_height_m: f64::from(CAMERA_HEIGHT),
         fog: writer::fog_description(cfg.beta),
         illumination: cfg.illumination.description(),
+        antialias: cfg.antialias.description().into(),
         depth_format:
             "KITTI 16-bit PNG: metres = value / 256, 0 = no depth (sky or beyond 255.99 m)".into(),
         sequences,

@@ -2,13 +2,14 @@
 //!
 //! Pixel `(u, v)` (integer pixel centres, as DESIGN.md's conventions) casts the camera ray
 //! `d_cam = ((u - cx) / fx, (v - cy) / fy, 1)`; its world direction is `R_world_cam d_cam`, so the ray
-//! parameter `t` of a hit **is** the camera z-depth of the hit point. Colour is 2x2 supersampled: rays on
-//! the half-pixel lattice, filtered with a `[1, 2, 1] / 4` tent per axis (see [`render`]); depth is that
-//! of the centre ray (exact, never averaged across edges).
+//! parameter `t` of a hit **is** the camera z-depth of the hit point. Colour is supersampled from the
+//! pixel centre and the rays around it ([`Antialias`]: quincunx by default, or the 2x2 tent of worlds of
+//! revision 2); depth is that of the centre ray (exact, never averaged across edges).
 
 use super::geom::Vec3;
 use super::path::CamPose;
 use super::scene::{Scene, Surface};
+use serde::{Deserialize, Serialize};
 
 /// KITTI odometry left colour camera (P2 of sequences 00-02) at its native 1241x376 size.
 pub const KITTI_FX: f64 = 718.856;
@@ -107,17 +108,49 @@ pub struct RenderedFrame {
     pub kind: Vec<PixelKind>,
 }
 
-/// Renders a view on the calling thread (frames are rendered in parallel one level up).
-///
-/// Samples lie on the half-pixel lattice, `(2W + 1) x (2H + 1)` rays shared between neighbouring pixels;
-/// pixel `(u, v)` is the `[1, 2, 1] / 4` x `[1, 2, 1] / 4` weighted mean of the 3x3 samples around its
-/// centre (2x2 supersampling with a tent reconstruction filter), and the centre sample gives the exact
-/// depth. Pixel centres are traced first through the whole scene; a sample between centres that all
-/// see the same surface (ground, sky or one primitive) is intersected with that surface alone, and
-/// traced through the scene only when it misses it (adaptive supersampling: an object thinner than half
-/// a pixel lying wholly between such centres can be missed by the in-between samples).
+/// How a pixel's colour is filtered from the rays around it. Both patterns trace every pixel centre
+/// (which also gives the exact depth) and the pixel corners, shared between the four pixels at a corner;
+/// both have a `1/8 px^2` variance per axis and give the same colour to a pixel crossed by a horizontal
+/// or vertical edge.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Antialias {
+    /// Quincunx (2 rays per pixel): `1/2` the centre plus `1/8` each corner.
+    #[default]
+    Quincunx,
+    /// 2x2 supersampling with a tent filter (4 rays per pixel): the `[1, 2, 1] / 4 x [1, 2, 1] / 4`
+    /// weighted mean of the 3x3 half-pixel lattice around the centre (the corners, the four edge
+    /// midpoints and the centre). Worlds of revision 2 and before were rendered so.
+    Tent,
+}
+
+impl Antialias {
+    /// What the manifest says.
+    pub fn description(self) -> &'static str {
+        match self {
+            Self::Quincunx => "quincunx: 1/2 centre ray + 1/8 each of the four corner rays",
+            Self::Tent => "tent: [1, 2, 1] / 4 x [1, 2, 1] / 4 over the 3x3 half-pixel lattice",
+        }
+    }
+}
+
+/// Renders a view on the calling thread (frames are rendered in parallel one level up) with the default
+/// [`Antialias`].
+#[cfg_attr(not(test), allow(dead_code))]
 pub fn render(scene: &Scene, cam: &Camera, pose: &CamPose) -> RenderedFrame {
-    SCRATCH.with_borrow_mut(|scratch| render_with(scene, cam, pose, scratch))
+    render_aa(scene, cam, pose, Antialias::default())
+}
+
+/// Renders a view with the given antialiasing pattern.
+///
+/// Pixel centres are traced first through the whole scene, then the other samples (lattice points at
+/// half-pixel coordinates, shared between neighbouring pixels). A sample between centres that all see
+/// the same surface (ground, sky or one primitive) is intersected with that surface alone, and traced
+/// through the scene only when it misses it (adaptive supersampling: an object thinner than half a
+/// pixel lying wholly between such centres can be missed by the in-between samples). The depth is
+/// always the centre ray's (exact, never averaged across edges).
+pub fn render_aa(scene: &Scene, cam: &Camera, pose: &CamPose, aa: Antialias) -> RenderedFrame {
+    SCRATCH.with_borrow_mut(|scratch| render_with(scene, cam, pose, aa, scratch))
 }
 
 /// Per-thread work buffers of [`render`], reused across frames (no allocation, no page faults per frame).
@@ -127,6 +160,8 @@ struct Scratch {
     centre_colour: Vec<[f32; 3]>,
     /// One row of lattice samples.
     lattice: Vec<[f32; 3]>,
+    /// The previous row of corner samples (quincunx).
+    prev: Vec<[f32; 3]>,
     /// The pixel columns `(u0, u1)` on either side of each lattice column.
     cols: Vec<(usize, usize)>,
     /// Three rolling rows of the horizontal tent filter.
@@ -141,19 +176,22 @@ fn render_with(
     scene: &Scene,
     cam: &Camera,
     pose: &CamPose,
+    aa: Antialias,
     scratch: &mut Scratch,
 ) -> RenderedFrame {
     let (w, h) = (cam.width, cam.height);
-    let (ifx, ify) = (1.0 / cam.fx as f32, 1.0 / cam.fy as f32);
-    let (cx, cy) = (cam.cx as f32, cam.cy as f32);
-    let o = pose.pos;
-    let dir = |x: f32, y: f32| pose.rotate(Vec3::new((x - cx) * ifx, (y - cy) * ify, 1.0));
+    let rays = Rays {
+        scene,
+        pose,
+        o: pose.pos,
+        inv_f: (1.0 / cam.fx as f32, 1.0 / cam.fy as f32),
+        c: (cam.cx as f32, cam.cy as f32),
+        w,
+    };
     let Scratch {
         surf,
         centre_colour,
-        lattice,
-        cols,
-        horiz,
+        ..
     } = scratch;
     surf.clear();
     surf.resize(w * h, Surface::Sky);
@@ -164,8 +202,8 @@ fn render_with(
     let mut kind = vec![PixelKind::Sky; w * h];
     for v in 0..h {
         for u in 0..w {
-            let d = dir(u as f32, v as f32);
-            let hit = scene.trace(o, d);
+            let d = rays.dir(u as f32, v as f32);
+            let hit = scene.trace(rays.o, d);
             let i = v * w + u;
             surf[i] = hit.surface;
             centre_colour[i] = scene.colour(&hit, d);
@@ -177,18 +215,137 @@ fn render_with(
             };
         }
     }
-    // Lattice sample (i, j) sits at pixel coordinates (i / 2 - 1/2, j / 2 - 1/2); centres at odd i, j.
+    let rgb = match aa {
+        Antialias::Quincunx => quincunx(&rays, h, scratch),
+        Antialias::Tent => tent(&rays, h, scratch),
+    };
+    RenderedFrame {
+        width: w,
+        height: h,
+        rgb,
+        depth,
+        kind,
+    }
+}
+
+/// The camera's rays into a scene: its pose and origin, `(1 / fx, 1 / fy)`, `(cx, cy)` and the image
+/// width.
+struct Rays<'a> {
+    scene: &'a Scene,
+    pose: &'a CamPose,
+    o: Vec3,
+    inv_f: (f32, f32),
+    c: (f32, f32),
+    w: usize,
+}
+
+impl Rays<'_> {
+    /// World direction of the ray through pixel coordinates `(x, y)`: `R ((x - cx) / fx, (y - cy) / fy, 1)`.
+    #[inline]
+    fn dir(&self, x: f32, y: f32) -> Vec3 {
+        self.pose.rotate(Vec3::new(
+            (x - self.c.0) * self.inv_f.0,
+            (y - self.c.1) * self.inv_f.1,
+            1.0,
+        ))
+    }
+
+    /// Colour of the sample at pixel coordinates `(x, y)` lying between the pixel centres of columns
+    /// `u0, u1` and rows `v0, v1` (`surf`: what each centre saw).
+    #[inline]
+    fn between(
+        &self,
+        surf: &[Surface],
+        x: f32,
+        y: f32,
+        (u0, u1): (usize, usize),
+        (v0, v1): (usize, usize),
+    ) -> [f32; 3] {
+        let w = self.w;
+        let s = surf[v0 * w + u0];
+        // The ground counts as one surface whatever its cell (`trace_surface` walks the cells).
+        let eq = |a: Surface| a == s || matches!((a, s), (Surface::Ground(_), Surface::Ground(_)));
+        let same = eq(surf[v0 * w + u1]) && eq(surf[v1 * w + u0]) && eq(surf[v1 * w + u1]);
+        let d = self.dir(x, y);
+        let hit = if same {
+            self.scene.trace_surface(self.o, d, s)
+        } else {
+            None
+        };
+        let hit = hit.unwrap_or_else(|| self.scene.trace(self.o, d));
+        self.scene.colour(&hit, d)
+    }
+}
+
+/// The pixel centres on either side of corner `k` (at pixel coordinate `k - 1/2`) of an axis of `n`
+/// pixels, clamped at the border.
+fn corner_neighbours(k: usize, n: usize) -> (usize, usize) {
+    (k.saturating_sub(1), k.min(n - 1))
+}
+
+/// [`Antialias::Quincunx`]: corner `(i, j)` sits at pixel coordinates `(i - 1/2, j - 1/2)`; each row of
+/// corners is traced once and completes the output row above it.
+fn quincunx(rays: &Rays, h: usize, scratch: &mut Scratch) -> Vec<f32> {
+    let w = rays.w;
+    let Scratch {
+        surf,
+        centre_colour,
+        lattice: cur,
+        prev,
+        cols,
+        ..
+    } = scratch;
+    cols.clear();
+    cols.extend((0..=w).map(|i| corner_neighbours(i, w)));
+    cur.clear();
+    cur.resize(w + 1, [0.0; 3]);
+    prev.clear();
+    prev.resize(w + 1, [0.0; 3]);
+    let mut rgb = vec![0.0f32; 3 * w * h];
+    for j in 0..=h {
+        let rows = corner_neighbours(j, h);
+        let y = j as f32 - 0.5;
+        for (i, (sample, &c)) in cur.iter_mut().zip(cols.iter()).enumerate() {
+            *sample = rays.between(surf, i as f32 - 0.5, y, c, rows);
+        }
+        if j >= 1 {
+            let v = j - 1;
+            for u in 0..w {
+                let (a, b, c, d) = (prev[u], prev[u + 1], cur[u], cur[u + 1]);
+                let m = centre_colour[v * w + u];
+                for ch in 0..3 {
+                    let val = 0.5 * m[ch] + 0.125 * (a[ch] + b[ch] + c[ch] + d[ch]);
+                    rgb[ch * w * h + v * w + u] = val.clamp(0.0, 1.0);
+                }
+            }
+        }
+        std::mem::swap(cur, prev);
+    }
+    rgb
+}
+
+/// [`Antialias::Tent`]: lattice sample `(i, j)` sits at pixel coordinates `(i / 2 - 1/2, j / 2 - 1/2)`,
+/// centres at odd `i, j`. Streaming: each lattice row is traced, filtered along the row into one of
+/// three rolling horizontal-filter rows, and every second row completes an output row.
+fn tent(rays: &Rays, h: usize, scratch: &mut Scratch) -> Vec<f32> {
+    let w = rays.w;
     let (lw, lh) = (2 * w + 1, 2 * h + 1);
     let neighbours = |k: usize, n: usize| -> (usize, usize) {
         if k % 2 == 1 {
             let c = (k - 1) / 2;
             (c, c)
         } else {
-            ((k / 2).saturating_sub(1), (k / 2).min(n - 1))
+            corner_neighbours(k / 2, n)
         }
     };
-    // Streaming: each lattice row is traced, filtered along the row into one of three rolling
-    // horizontal-filter rows, and every second row completes an output row (no full-frame lattice).
+    let Scratch {
+        surf,
+        centre_colour,
+        lattice,
+        cols,
+        horiz,
+        ..
+    } = scratch;
     lattice.clear();
     lattice.resize(lw, [0.0; 3]);
     cols.clear();
@@ -197,25 +354,13 @@ fn render_with(
     horiz.resize(3 * w, [0.0; 3]);
     let mut rgb = vec![0.0f32; 3 * w * h];
     for j in 0..lh {
-        let (v0, v1) = neighbours(j, h);
-        for (i, (sample, &(u0, u1))) in lattice.iter_mut().zip(cols.iter()).enumerate() {
-            if i % 2 == 1 && j % 2 == 1 {
-                *sample = centre_colour[v0 * w + u0];
-                continue;
-            }
-            let s = surf[v0 * w + u0];
-            // The ground counts as one surface whatever its cell (`trace_surface` walks the cells).
-            let eq =
-                |a: Surface| a == s || matches!((a, s), (Surface::Ground(_), Surface::Ground(_)));
-            let same = eq(surf[v0 * w + u1]) && eq(surf[v1 * w + u0]) && eq(surf[v1 * w + u1]);
-            let d = dir(i as f32 * 0.5 - 0.5, j as f32 * 0.5 - 0.5);
-            let hit = if same {
-                scene.trace_surface(o, d, s)
+        let rows = neighbours(j, h);
+        for (i, (sample, &c)) in lattice.iter_mut().zip(cols.iter()).enumerate() {
+            *sample = if i % 2 == 1 && j % 2 == 1 {
+                centre_colour[rows.0 * w + c.0]
             } else {
-                None
+                rays.between(surf, i as f32 * 0.5 - 0.5, j as f32 * 0.5 - 0.5, c, rows)
             };
-            let hit = hit.unwrap_or_else(|| scene.trace(o, d));
-            *sample = scene.colour(&hit, d);
         }
         // Separable tent filter: along the row (lattice row j -> output columns) ...
         let out = &mut horiz[(j % 3) * w..(j % 3 + 1) * w];
@@ -241,11 +386,5 @@ fn render_with(
             }
         }
     }
-    RenderedFrame {
-        width: w,
-        height: h,
-        rgb,
-        depth,
-        kind,
-    }
+    rgb
 }

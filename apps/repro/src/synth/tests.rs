@@ -1,6 +1,6 @@
 //! Tests of the synthetic world: exact road-plane depth, photo-consistency through fogvo-warp, layout.
 
-use super::render::{PixelKind, RenderedFrame, render};
+use super::render::{PixelKind, RenderedFrame, render, render_aa};
 use super::*;
 use crate::synth::geom::Vec3;
 
@@ -94,6 +94,79 @@ fn rendering_is_deterministic_and_seed_dependent() {
         Vec3::new(0.0, 0.0, 1.0),
     );
     assert!(!matches!(hit.surface, scene::Surface::Ground(_)));
+}
+
+/// Both antialiasing patterns are the stated filters of rays traced through the whole scene (the
+/// corner and edge samples found by the one-surface shortcut are those rays' hits on nearly every
+/// pixel), share the centre rays' depth, and differ little from each other.
+#[test]
+fn antialias_patterns_filter_fully_traced_rays() {
+    let seq = 0;
+    let (scene, traj) = build_kitti_sequence(3, seq, 40).unwrap();
+    let cam = Camera::kitti_sequence(seq, 208, 64);
+    let (w, h) = (cam.width, cam.height);
+    let pose = traj.pose(30);
+    let q = render_aa(&scene, &cam, &pose, Antialias::Quincunx);
+    let t = render_aa(&scene, &cam, &pose, Antialias::Tent);
+    assert_eq!(q.depth, t.depth);
+    assert_eq!(q.kind, t.kind);
+    // Colour of the ray through pixel coordinates (x, y), traced through the whole scene.
+    let ray = |x: f64, y: f64| {
+        let d = pose.rotate(Vec3::new(
+            (x as f32 - cam.cx as f32) * (1.0 / cam.fx as f32),
+            (y as f32 - cam.cy as f32) * (1.0 / cam.fy as f32),
+            1.0,
+        ));
+        scene.colour(&scene.trace(pose.pos, d), d)
+    };
+    let (mut q_ok, mut t_ok, mut diff) = (0usize, 0usize, 0.0f64);
+    for v in 0..h {
+        for u in 0..w {
+            let (x, y) = (u as f64, v as f64);
+            let centre = ray(x, y);
+            let mut eq = [0.0f64; 3];
+            let mut et = [0.0f64; 3];
+            for dy in [-0.5, 0.0, 0.5] {
+                for dx in [-0.5, 0.0, 0.5] {
+                    let c = if dx == 0.0 && dy == 0.0 {
+                        centre
+                    } else {
+                        ray(x + dx, y + dy)
+                    };
+                    let wt =
+                        (if dx == 0.0 { 0.5 } else { 0.25 }) * (if dy == 0.0 { 0.5 } else { 0.25 });
+                    let wq = match (dx == 0.0, dy == 0.0) {
+                        (true, true) => 0.5,
+                        (false, false) => 0.125,
+                        _ => 0.0,
+                    };
+                    for ch in 0..3 {
+                        eq[ch] += wq * f64::from(c[ch]);
+                        et[ch] += wt * f64::from(c[ch]);
+                    }
+                }
+            }
+            let i = v * w + u;
+            let close = |img: &RenderedFrame, e: &[f64; 3]| {
+                (0..3).all(|ch| {
+                    (f64::from(img.rgb[ch * w * h + i]) - e[ch].clamp(0.0, 1.0)).abs() < 1e-5
+                })
+            };
+            q_ok += usize::from(close(&q, &eq));
+            t_ok += usize::from(close(&t, &et));
+            diff += (0..3)
+                .map(|ch| f64::from((q.rgb[ch * w * h + i] - t.rgb[ch * w * h + i]).abs()))
+                .sum::<f64>();
+        }
+    }
+    let n = w * h;
+    assert!(
+        q_ok * 100 >= 99 * n,
+        "quincunx: {q_ok} of {n} pixels as traced"
+    );
+    assert!(t_ok * 100 >= 99 * n, "tent: {t_ok} of {n} pixels as traced");
+    let mean = diff / (3 * n) as f64;
+    assert!(mean > 0.0 && mean < 0.01, "mean |quincunx - tent| = {mean}");
 }
 
 /// Camera-from-camera transform `T_src_tgt = inv(P_src) P_tgt` of two KITTI poses, as a (1, 4, 4) tensor.
@@ -278,6 +351,7 @@ fn kitti_cfg(sequences: Vec<usize>, frames: usize, size: &str) -> SynthConfig {
         seed: 1,
         right: false,
         illumination: Illumination::Kitti,
+        antialias: Antialias::default(),
         revision: WORLD_REVISION,
     }
 }
@@ -571,20 +645,48 @@ fn kitti_world_is_deterministic_and_refuses_a_resume_with_other_settings() {
         err.contains(SETTINGS) && err.contains("seed: 1 there, 2 requested"),
         "{err}"
     );
-    let err = generate(
-        &SynthConfig {
-            illumination: Illumination::Hard,
-            ..cfg.clone()
-        },
-        b.path(),
-        false,
-    )
-    .unwrap_err()
-    .to_string();
+    let others = [
+        (
+            SynthConfig {
+                illumination: Illumination::Hard,
+                ..cfg.clone()
+            },
+            "illumination: \"kitti\" there, \"hard\" requested",
+        ),
+        (
+            SynthConfig {
+                antialias: Antialias::Tent,
+                ..cfg.clone()
+            },
+            "antialias: \"quincunx\" there, \"tent\" requested",
+        ),
+    ];
+    for (other, says) in &others {
+        let err = generate(other, b.path(), false).unwrap_err().to_string();
+        assert!(err.contains(says), "{err}");
+    }
+    // A revision-2 folder (no antialiasing setting: the tent) resumes as `--antialias tent` and is
+    // refused as the quincunx default, naming the setting.
+    let rev2 = tempfile::tempdir().unwrap();
+    let tent = SynthConfig {
+        antialias: Antialias::Tent,
+        ..cfg.clone()
+    };
+    let mut settings = serde_json::to_value(&tent).unwrap();
+    let o = settings.as_object_mut().unwrap();
+    o.remove("antialias");
+    o.insert("revision".into(), serde_json::json!(2));
+    std::fs::write(rev2.path().join(SETTINGS), settings.to_string()).unwrap();
+    let err = generate(&cfg, rev2.path(), false).unwrap_err().to_string();
     assert!(
-        err.contains("illumination: \"kitti\" there, \"hard\" requested"),
+        err.contains("antialias: \"tent\" there, \"quincunx\" requested"),
         "{err}"
     );
+    generate(&tent, rev2.path(), false).unwrap();
+    let written: SynthConfig =
+        serde_json::from_str(&std::fs::read_to_string(rev2.path().join(SETTINGS)).unwrap())
+            .unwrap();
+    assert_eq!(written, tent);
     // A folder an older generator wrote (settings without a revision) is refused too, naming it.
     let old = tempfile::tempdir().unwrap();
     let mut settings = serde_json::to_value(&cfg).unwrap();

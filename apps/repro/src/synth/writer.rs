@@ -10,7 +10,7 @@ use image::ImageEncoder;
 use image::codecs::png::{CompressionType, FilterType, PngEncoder};
 
 use super::path::CameraPath;
-use super::render::{Camera, render};
+use super::render::{Camera, render_aa};
 use super::{
     Drive, FRAME_PERIOD, ImageSize, SKY_FOG_DEPTH, STEREO_BASELINE, SequenceWorld, SynthConfig,
     kitti,
@@ -268,7 +268,7 @@ pub fn write_frame(
         return super::illum::mean_brightness(&targets[1]);
     }
     let pose = w.drive.pose(k);
-    let frame = render(scene, cam, &pose);
+    let frame = render_aa(scene, cam, &pose, cfg.antialias);
     let clear = PlanarRgb::new(frame.width, frame.height, frame.rgb)?;
     let (lit, foggy) = degrade(clear, &frame.depth, w, cfg.beta, k)?;
     write_atomic(&targets[0], &rgb_png(&foggy)?)?;
@@ -279,7 +279,12 @@ pub fn write_frame(
         &depth_png(cam.width, cam.height, &frame.depth)?,
     )?;
     if cfg.right {
-        let right = render(scene, cam, &pose.shifted_right(STEREO_BASELINE as f32));
+        let right = render_aa(
+            scene,
+            cam,
+            &pose.shifted_right(STEREO_BASELINE as f32),
+            cfg.antialias,
+        );
         let clear = PlanarRgb::new(right.width, right.height, right.rgb)?;
         let (_, foggy) = degrade(clear, &right.depth, w, cfg.beta, k)?;
         write_atomic(&targets[3], &rgb_png(&foggy)?)?;
