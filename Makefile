@@ -91,24 +91,45 @@ demo: build
 	$(REPRO) ablation --configs configs --variants demo --data $(DEMO_DATA) --out $(DEMO_OUT) --device cpu --baselines --refine-pose 50 --flip-average --quiet
 	@echo "demo report: $(DEMO_OUT)/report.md"
 
-# `make reproduce-synthetic`: the five ablation variants on the embedded world at 128x416 (data/synth,
-# KITTI trajectories, the first 300 frames of 00-10); resumable (rerun to continue). On CPU (the default) every variant takes its
-# sizes and schedule from configs/synthetic-cpu.toml (small networks, 600 steps) and only its [method]
-# from configs/<variant>.toml; PAPER=1 trains the paper-size networks of configs/<variant>.toml instead
-# (20000 steps; meant for a GPU, DEVICE=cuda). SYNTH_STEPS=N overrides the number of steps.
-# SEEDS="0 1 2" trains the ablation once per seed (into $(SYNTH_OUT)/seed-N) and writes Tables 1 and 3
-# over the seeds, with the variants' seed-paired ordering, to $(SYNTH_OUT)/seeds (`repro seeds`).
-SYNTH_DATA := data/synth
-SYNTH_OUT := runs/synthetic
+# `make reproduce-synthetic`: the five ablation variants on the embedded KITTI-trajectory world, resumable
+# (rerun to continue), into $(SYNTH_OUT).
+# - PRESET=cpu64 (the default on CPU): every variant takes its sizes, schedule and recipe from
+#   configs/cpu64.toml and only its [method] and [loss] from configs/<variant>.toml: tiny networks at
+#   64x192 on the whole trajectories (data/full64, 23,201 frames), 2400 steps, about 20-55 min per variant
+#   (docs/RESULTS.md sections P-S measured this setup).
+# - PRESET=cpu128: configs/synthetic-cpu.toml, 128x416 on the first 300 frames of 00-10 (data/synth), 600 steps.
+# - PAPER=1: the paper-size networks of configs/<variant>.toml at 128x416 on data/synth (20000 steps; meant
+#   for a GPU, DEVICE=cuda).
+# SYNTH_STEPS=N overrides the number of steps. SEEDS="0 1 2" trains the ablation once per seed (into
+# $(SYNTH_OUT)/seed-N) and writes Tables 1 and 3 over the seeds, with the variants' seed-paired ordering,
+# to $(SYNTH_OUT)/seeds (`repro seeds`).
+PRESET ?= cpu64
 SYNTH_STEPS ?=
 DEVICE ?= auto
 PAPER ?=
 SEEDS ?=
-SYNTH_BASE := $(if $(PAPER),,--base configs/synthetic-cpu.toml)
+ifneq ($(strip $(PAPER)),)
+SYNTH_DATA := data/synth
+SYNTH_RENDER := --frames 300 --size 128x416
+SYNTH_BASE :=
+SYNTH_OUT := runs/synthetic-paper
+else ifeq ($(PRESET),cpu128)
+SYNTH_DATA := data/synth
+SYNTH_RENDER := --frames 300 --size 128x416
+SYNTH_BASE := --base configs/synthetic-cpu.toml
+SYNTH_OUT := runs/synthetic-cpu128
+else ifeq ($(PRESET),cpu64)
+SYNTH_DATA := data/full64
+SYNTH_RENDER := --size 64x192 --antialias tent
+SYNTH_BASE := --base configs/cpu64.toml --base-recipe
+SYNTH_OUT := runs/synthetic-cpu64
+else
+$(error PRESET=$(PRESET): use cpu64 or cpu128)
+endif
 SYNTH_ABLATION := $(REPRO) ablation --configs configs $(SYNTH_BASE) --data $(SYNTH_DATA) --device $(DEVICE) --baselines --refine-pose 50 --flip-average --resume --quiet $(if $(SYNTH_STEPS),--steps $(SYNTH_STEPS))
 
 reproduce-synthetic: build
-	$(REPRO) synth --out $(SYNTH_DATA) --trajectory kitti --frames 300 --size 128x416
+	$(REPRO) synth --out $(SYNTH_DATA) --trajectory kitti $(SYNTH_RENDER)
 ifeq ($(strip $(SEEDS)),)
 	$(SYNTH_ABLATION) --out $(SYNTH_OUT)
 	@echo "tables: $(SYNTH_OUT)/tables.md, report: $(SYNTH_OUT)/report.md"

@@ -33,10 +33,16 @@ pub struct AblationArgs {
     /// Steps per variant (overrides run.steps).
     #[arg(long)]
     pub steps: Option<u64>,
-    /// Take everything but `[method]` (and the run name) from this config, e.g. `configs/demo.toml` to
-    /// run the five variants with the demo's tiny networks and sizes.
+    /// Take everything from this config but what makes a variant: its `[method]`, `[loss]`,
+    /// `[recipe]` (the rotation warm-up excepted), `[flow]`, stereo flag and run name
+    /// (`TrainConfig::with_variant`); e.g. `configs/synthetic-cpu.toml` to run the five variants
+    /// with small networks.
     #[arg(long)]
     pub base: Option<PathBuf>,
+    /// With `--base`: take `[recipe]` from the base as well, for a preset whose recipe differs from
+    /// the one the paper's variants share (`configs/cpu64.toml`).
+    #[arg(long, requires = "base")]
+    pub base_recipe: bool,
     /// Device (overrides run.device).
     #[arg(long)]
     pub device: Option<String>,
@@ -156,7 +162,11 @@ pub fn ablation(a: &AblationArgs) -> Result<()> {
         let variant = TrainConfig::load(&variant_path)?;
         let (cfg, cfg_path) = match &base {
             Some(b) => {
-                let c = b.with_variant(&variant);
+                let c = if a.base_recipe {
+                    b.with_variant_keeping_recipe(&variant)
+                } else {
+                    b.with_variant(&variant)
+                };
                 let p = a.out.join(format!("{}.config.toml", c.run.name));
                 write_atomic(&p, c.to_toml_string()?.as_bytes())?;
                 (c, p)

@@ -444,6 +444,15 @@ impl TrainConfig {
         c
     }
 
+    /// [`TrainConfig::with_variant`] keeping this config's `[recipe]` too (`repro ablation
+    /// --base-recipe`): for a preset whose recipe differs from the one the paper's variants share
+    /// (`configs/cpu64.toml`).
+    pub fn with_variant_keeping_recipe(&self, variant: &TrainConfig) -> TrainConfig {
+        let mut c = self.with_variant(variant);
+        c.recipe = self.recipe.clone();
+        c
+    }
+
     /// Steps of the whole run: `run.steps` of stage 1 plus `[flow] steps` of stage 2.
     pub fn total_steps(&self) -> u64 {
         self.run.steps + self.flow.steps
@@ -860,6 +869,39 @@ mod tests {
                 "{n}"
             );
             assert_eq!(base.with_variant(&v).model, base.model, "{n}");
+        }
+    }
+
+    /// `configs/cpu64.toml` is the demo's config with the keys its header lists changed, and nothing
+    /// else (the setup docs/RESULTS.md sections P-S measured); with `--base-recipe` each paper
+    /// variant gets its recipe.
+    #[test]
+    fn cpu64_preset_is_the_demo_with_its_listed_changes() {
+        let load = |n: &str| TrainConfig::load(&configs_dir().join(format!("{n}.toml"))).unwrap();
+        let (demo, cpu64) = (load("demo"), load("cpu64"));
+        let mut want = demo.clone();
+        want.run.steps = 2400;
+        want.run.eval_every = 200;
+        want.run.checkpoint_every = 200;
+        want.run.sample_every = 0;
+        want.data.root = "data/full64".into();
+        want.recipe.depth_unit = super::super::recipe::DepthUnit::Learned;
+        want.optim.pose_lr_decay_at = vec![0.25];
+        want.experimental.backward_pose_grad = 0.1;
+        assert_eq!(cpu64, want);
+        for n in ["baseline", "cycle", "robust", "multitask", "complete"] {
+            let v = load(n);
+            let c = cpu64.with_variant_keeping_recipe(&v);
+            assert_eq!(
+                (&c.method, &c.loss, &c.run.name),
+                (&v.method, &v.loss, &v.run.name)
+            );
+            assert_eq!(c.recipe, cpu64.recipe, "{n}");
+            assert_ne!(c.recipe, cpu64.with_variant(&v).recipe, "{n}");
+            assert_eq!(
+                (&c.model, &c.optim, &c.data),
+                (&cpu64.model, &cpu64.optim, &cpu64.data)
+            );
         }
     }
 
