@@ -153,7 +153,7 @@ pub fn render_aa(scene: &Scene, cam: &Camera, pose: &CamPose, aa: Antialias) -> 
     SCRATCH.with_borrow_mut(|scratch| render_with(scene, cam, pose, aa, scratch))
 }
 
-/// Per-thread work buffers of [`render`], reused across frames (no allocation, no page faults per frame).
+/// Per-thread work buffers of [`render_aa`], reused across frames (no allocation, no page faults per frame).
 #[derive(Default)]
 struct Scratch {
     surf: Vec<Surface>,
