@@ -7,7 +7,7 @@
 //!   following its height, facades, trees, poles and parked cars on both sides).
 //! - `grid`: the earlier random drive on a Manhattan street grid ([`path`], [`scene`]).
 //!
-//! Both are ray cast on the CPU ([`render`], 2x2 supersampling, exact z-depth). Each frame gets an
+//! Both are ray cast on the CPU ([`render`], quincunx or 2x2 tent antialiasing by `--antialias`, exact z-depth). Each frame gets an
 //! illumination change ([`illum`], `--illumination kitti|hard|none`) and fog from `fogvo-haze` (the
 //! Foggy Cityscapes pipeline at `--beta`). Output, per sequence `XX`:
 //!

@@ -135,8 +135,8 @@ impl Antialias {
 }
 
 /// Renders a view on the calling thread (frames are rendered in parallel one level up) with the default
-/// [`Antialias`].
-#[cfg_attr(not(test), allow(dead_code))]
+/// [`Antialias`] (the tests' form; the writer calls [`render_aa`] with the world's setting).
+#[cfg(test)]
 pub fn render(scene: &Scene, cam: &Camera, pose: &CamPose) -> RenderedFrame {
     render_aa(scene, cam, pose, Antialias::default())
 }
