@@ -8,9 +8,9 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use tch::Tensor;
 
-use crate::eval::{self, DepthEvalOptions, Model, PoseResult};
+use crate::eval::{self, Averaging, DepthEvalOptions, Model, PoseResult, PoseVariant};
 use crate::plots::{self, Rgb, Series};
-use crate::report::{self, ABLATION_ROWS, Outcome, TableInputs, VariantResult};
+use crate::report::{self, ABLATION_ROWS, DepthScores, Outcome, TableInputs, VariantResult};
 use crate::train::config::TrainConfig;
 use crate::train::rundir::{read_jsonl, write_atomic};
 use crate::train::{self, TrainArgs};
@@ -262,72 +262,152 @@ struct Evaluated {
     step: u64,
 }
 
-/// Scores one run: into `RUN/eval` with the networks' own predictions, or with `flip` into
-/// `RUN/eval_flip` with test-time flip averaging (and no refined rows).
+/// Scores one run into `RUN/eval` with the networks' own predictions and, with
+/// `settings.flip_average`, into `RUN/eval_flip` with test-time flip averaging (no refined rows
+/// there): both from one pass of each network over the frames and one over the flipped frames. The
+/// second value is the flip row (`None` without `settings.flip_average`).
 fn evaluate_run(
     rec: &RunRecord,
     data: Option<&Path>,
     settings: &EvalSettings,
-    flip: bool,
     device: tch::Device,
-) -> Evaluated {
-    let every = settings.every;
-    let refine = if flip { 0 } else { settings.refine };
-    let failed = |why: String| Evaluated {
-        result: VariantResult {
+) -> (Evaluated, Option<VariantResult>) {
+    let failed = |why: String| {
+        let result = VariantResult {
             variant: rec.variant.clone(),
             depth: Outcome::Failed(why.clone()),
             pose: Outcome::Failed(why),
             trajectory: BTreeMap::new(),
             // A failed run still names its seed (its config is written before training starts).
             seed: TrainConfig::of_run(&rec.run_dir).ok().map(|c| c.run.seed),
-        },
-        poses: BTreeMap::new(),
-        refined: BTreeMap::new(),
-        cfg: None,
-        step: 0,
+        };
+        let flip = settings.flip_average.then(|| VariantResult {
+            variant: flipped_label(&rec.variant),
+            ..result.clone()
+        });
+        let e = Evaluated {
+            result,
+            poses: BTreeMap::new(),
+            refined: BTreeMap::new(),
+            cfg: None,
+            step: 0,
+        };
+        (e, flip)
     };
     if let Err(e) = &rec.train {
         return failed(format!("training: {e}"));
     }
     let model = match Model::open(&rec.run_dir, device) {
-        Ok(m) => Model {
-            flip_average: flip,
-            ..m
-        },
+        Ok(m) => m,
         Err(e) => return failed(format!("loading: {e:#}")),
     };
-    let out = rec.run_dir.join(if flip { "eval_flip" } else { "eval" });
-    let depth = eval::depth_options(&model.cfg, data, "synthetic", 50.0, None, every)
-        .and_then(|o| eval::eval_depth(&model, &o, &out))
-        .map_err(|e| format!("depth evaluation: {e:#}"));
+    // The plain outputs first, then the flip average's.
+    let mut outs = vec![(rec.run_dir.join("eval"), Averaging::Plain)];
+    if settings.flip_average {
+        outs.push((rec.run_dir.join("eval_flip"), Averaging::Flip));
+    }
+    let out_refs: Vec<(&Path, Averaging)> = outs.iter().map(|(p, m)| (p.as_path(), *m)).collect();
+    let depths: Vec<Result<DepthScores, String>> =
+        eval::depth_options(&model.cfg, data, "synthetic", 50.0, None, settings.every)
+            .and_then(|o| eval::eval_depth_as(&model, &o, &out_refs))
+            .map_or_else(
+                |e| vec![Err(format!("depth evaluation: {e:#}")); outs.len()],
+                |v| v.into_iter().map(Ok).collect(),
+            );
     let data_root = data
         .map(Path::to_path_buf)
         .unwrap_or_else(|| PathBuf::from(&model.cfg.data.root));
-    let mut poses = BTreeMap::new();
-    let mut refined = BTreeMap::new();
-    let mut pose_err = None;
     let (own, with_refine) = (
         eval::refine::RefineOptions::new(0),
-        eval::refine::RefineOptions::new(refine),
+        eval::refine::RefineOptions::new(settings.refine),
     );
-    let (pose_out, refined_out) = (out.join("pose"), out.join("pose_refined"));
-    let mut variants = vec![(pose_out.as_path(), &own)];
-    if refine > 0 {
-        variants.push((refined_out.as_path(), &with_refine));
+    let pose_outs: Vec<PathBuf> = outs.iter().map(|(p, _)| p.join("pose")).collect();
+    let refined_out = outs[0].0.join("pose_refined");
+    let mut variants: Vec<PoseVariant> = pose_outs
+        .iter()
+        .zip(&outs)
+        .map(|(p, (_, m))| PoseVariant {
+            out: p,
+            refine: &own,
+            averaging: *m,
+        })
+        .collect();
+    if settings.refine > 0 {
+        variants.push(PoseVariant {
+            out: &refined_out,
+            refine: &with_refine,
+            averaging: Averaging::Plain,
+        });
     }
+    let ScoredPoses {
+        mut poses,
+        errors: pose_errs,
+        refined,
+    } = score_poses(&model, &data_root, &variants, outs.len());
+    let mut results = outs
+        .iter()
+        .zip(depths)
+        .zip(poses.iter().zip(pose_errs))
+        .map(|(((out, _), depth), (poses, pose_err))| {
+            scored_run(&rec.variant, &model.cfg, out, depth, poses, pose_err)
+        });
+    let result = results
+        .next()
+        .unwrap_or_else(|| unreachable!("one output at least"));
+    let flip = results.next().map(|r| VariantResult {
+        variant: flipped_label(&r.variant),
+        ..r
+    });
+    let evaluated = Evaluated {
+        result,
+        poses: poses.swap_remove(0),
+        refined,
+        step: model.step,
+        cfg: Some(model.cfg),
+    };
+    (evaluated, flip)
+}
+
+/// What [`score_poses`] gives back.
+struct ScoredPoses {
+    /// Per output folder: the poses of each sequence scored so far.
+    poses: Vec<BTreeMap<String, PoseResult>>,
+    /// Per output folder: the first error, if any.
+    errors: Vec<Option<String>>,
+    /// The refined poses of each sequence.
+    refined: BTreeMap<String, PoseResult>,
+}
+
+/// The pose rows of `variants` (the first `outs` of them one per output folder, then the refined
+/// variant, if any) over the test sequences: per output the poses of each sequence or its first
+/// error, and the refined poses (empty if any refinement or the plain output failed).
+fn score_poses(
+    model: &Model,
+    data_root: &Path,
+    variants: &[PoseVariant],
+    outs: usize,
+) -> ScoredPoses {
+    // Per output: the poses of each sequence, or the first error.
+    let mut poses = vec![BTreeMap::new(); outs];
+    let mut pose_errs: Vec<Option<String>> = vec![None; outs];
+    let mut refined = BTreeMap::new();
     let mut refine_failed = false;
     for s in &model.cfg.data.test_sequences {
-        let scored =
-            eval::eval_pose_sequence_variants(&model, &data_root, s, &variants).and_then(|v| {
-                let mut v = v.into_iter();
-                let own = v.next().context("no pose result")??;
-                Ok((own, v.next()))
-            });
-        match scored {
-            Ok((own, with_refine)) => {
-                poses.insert(s.clone(), own);
-                match with_refine {
+        match eval::eval_pose_sequence_variants(model, data_root, s, variants) {
+            Ok(scored) => {
+                let mut scored = scored.into_iter();
+                for (k, r) in scored.by_ref().take(outs).enumerate() {
+                    match (r, &pose_errs[k]) {
+                        (_, Some(_)) => {}
+                        (Ok(r), None) => {
+                            poses[k].insert(s.clone(), r);
+                        }
+                        (Err(e), None) => {
+                            pose_errs[k] = Some(format!("pose evaluation of {s}: {e:#}"));
+                        }
+                    }
+                }
+                match scored.next() {
                     Some(Ok(r)) => {
                         refined.insert(s.clone(), r);
                     }
@@ -339,14 +419,33 @@ fn evaluate_run(
                 }
             }
             Err(e) => {
-                pose_err = Some(format!("pose evaluation of {s}: {e:#}"));
-                break;
+                let why = format!("pose evaluation of {s}: {e:#}");
+                for err in pose_errs.iter_mut().filter(|e| e.is_none()) {
+                    *err = Some(why.clone());
+                }
             }
         }
     }
-    if pose_err.is_some() || refine_failed {
+    if pose_errs[0].is_some() || refine_failed {
         refined.clear();
     }
+    ScoredPoses {
+        poses,
+        errors: pose_errs,
+        refined,
+    }
+}
+
+/// The row of one scored output folder `out` of a run, with its metrics written there
+/// (`depth_metrics.json`, `pose_metrics.json`).
+fn scored_run(
+    variant: &str,
+    cfg: &TrainConfig,
+    out: &Path,
+    depth: Result<DepthScores, String>,
+    poses: &BTreeMap<String, PoseResult>,
+    pose_err: Option<String>,
+) -> VariantResult {
     if let Ok(d) = &depth {
         let _ = write_atomic(
             &out.join("depth_metrics.json"),
@@ -357,29 +456,22 @@ fn evaluate_run(
     }
     let _ = write_atomic(
         &out.join("pose_metrics.json"),
-        serde_json::to_string_pretty(&poses)
+        serde_json::to_string_pretty(poses)
             .unwrap_or_default()
             .as_bytes(),
     );
-    let pose = match pose_err {
-        Some(e) => Outcome::Failed(e),
-        None => Outcome::Ok(poses.iter().map(|(k, v)| (k.clone(), v.ate)).collect()),
-    };
-    Evaluated {
-        result: VariantResult {
-            variant: rec.variant.clone(),
-            depth: match depth {
-                Ok(d) => Outcome::Ok(d),
-                Err(e) => Outcome::Failed(e),
-            },
-            pose,
-            trajectory: trajectories(&poses),
-            seed: Some(model.cfg.run.seed),
+    VariantResult {
+        variant: variant.to_string(),
+        depth: match depth {
+            Ok(d) => Outcome::Ok(d),
+            Err(e) => Outcome::Failed(e),
         },
-        poses,
-        refined,
-        step: model.step,
-        cfg: Some(model.cfg),
+        pose: match pose_err {
+            Some(e) => Outcome::Failed(e),
+            None => Outcome::Ok(poses.iter().map(|(k, v)| (k.clone(), v.ate)).collect()),
+        },
+        trajectory: trajectories(poses),
+        seed: Some(cfg.run.seed),
     }
 }
 
@@ -419,26 +511,24 @@ fn build_report(
     std::fs::create_dir_all(out.join("plots"))
         .with_context(|| format!("creating {}", out.join("plots").display()))?;
     let mut evals = Vec::new();
+    let mut flipped = Vec::new();
     for rec in records {
-        eprintln!("repro report: evaluating {}", rec.run_dir.display());
-        let mut e = evaluate_run(rec, data, settings, false, device);
+        eprintln!(
+            "repro report: evaluating {}{}",
+            rec.run_dir.display(),
+            if settings.flip_average {
+                " (and with flip averaging)"
+            } else {
+                ""
+            }
+        );
+        let (mut e, flip) = evaluate_run(rec, data, settings, device);
         // Remember where the predictions are for the depth panel.
         if let Some(c) = &mut e.cfg {
             c.run.name = rec.run_dir.join("eval").to_string_lossy().into_owned();
         }
         evals.push(e);
-    }
-    let mut flipped = Vec::new();
-    if settings.flip_average {
-        for rec in records {
-            eprintln!(
-                "repro report: evaluating {} with flip averaging",
-                rec.run_dir.display()
-            );
-            let mut r = evaluate_run(rec, data, settings, true, device).result;
-            r.variant = flipped_label(&r.variant);
-            flipped.push(r);
-        }
+        flipped.extend(flip);
     }
     let cfg0 = evals.iter().find_map(|e| e.cfg.clone());
     let data_root = match (data, &cfg0) {

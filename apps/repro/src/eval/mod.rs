@@ -42,6 +42,16 @@ const POSE_CHUNK: usize = 8;
 /// Frames per depth-net forward during evaluation.
 const DEPTH_CHUNK: usize = 8;
 
+/// Which predictions are scored: the networks' own, or their average with the mirrored prediction
+/// of the horizontally flipped frames ([`flip`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Averaging {
+    /// The networks' own predictions.
+    Plain,
+    /// Test-time flip averaging.
+    Flip,
+}
+
 /// A trained model's forward half.
 pub struct Model {
     /// The run's config.
@@ -86,37 +96,70 @@ impl Model {
         (self.cfg.data.height, self.cfg.data.width)
     }
 
+    /// The averaging of [`Model::depth`] and [`Model::window_motions`] ([`Model::flip_average`]).
+    pub fn averaging(&self) -> Averaging {
+        if self.flip_average {
+            Averaging::Flip
+        } else {
+            Averaging::Plain
+        }
+    }
+
     /// `f` of frames (N, 3, H, W), run without gradients on chunks of `DEPTH_CHUNK` frames on the
-    /// model's device, the results concatenated on the CPU.
+    /// model's device: each of the tensors `f` returns, concatenated over the chunks on the CPU.
     fn by_depth_chunks(
         &self,
         frames: &Tensor,
-        f: impl Fn(&Tensor) -> Result<Tensor>,
-    ) -> Result<Tensor> {
+        f: impl Fn(&Tensor) -> Result<Vec<Tensor>>,
+    ) -> Result<Vec<Tensor>> {
         tch::no_grad(|| {
-            let mut out = Vec::new();
+            let mut out: Vec<Vec<Tensor>> = Vec::new();
             let n = frames.size()[0];
             let mut i = 0;
             while i < n {
                 let len = (DEPTH_CHUNK as i64).min(n - i);
                 let x = frames.narrow(0, i, len).to_device(self.device);
-                out.push(f(&x)?.to_device(Device::Cpu));
+                for (k, t) in f(&x)?.into_iter().enumerate() {
+                    if out.len() <= k {
+                        out.push(Vec::new());
+                    }
+                    out[k].push(t.to_device(Device::Cpu));
+                }
                 i += len;
             }
-            Ok(Tensor::cat(&out, 0))
+            Ok(out.iter().map(|parts| Tensor::cat(parts, 0)).collect())
         })
     }
 
     /// Depth in metres (N, 1, H, W) of frames (N, 3, H, W) at the training size (with
     /// [`Model::flip_average`], of the mean disparity of the frames and the flipped frames).
     pub fn depth(&self, frames: &Tensor) -> Result<Tensor> {
+        let mut d = self.depths(frames, &[self.averaging()])?;
+        d.pop().context("no depth")
+    }
+
+    /// [`Model::depth`] under each of `modes`, in their order, from one pass of the depth network
+    /// over the frames and, when a mode is [`Averaging::Flip`], one over the flipped frames.
+    pub fn depths(&self, frames: &Tensor, modes: &[Averaging]) -> Result<Vec<Tensor>> {
+        let flip = modes.contains(&Averaging::Flip);
         self.by_depth_chunks(frames, |x| {
-            let mut disp = self.nets.depth.disparities(x)?.swap_remove(0);
-            if self.flip_average {
+            let disp = self.nets.depth.disparities(x)?.swap_remove(0);
+            let averaged = if flip {
                 let of_flipped = self.nets.depth.disparities(&x.flip([3]))?.swap_remove(0);
-                disp = flip::average_flipped_disparity(&disp, &of_flipped)?;
-            }
-            Ok(disp_to_depth(&disp, MIN_DEPTH, MAX_DEPTH)?)
+                Some(flip::average_flipped_disparity(&disp, &of_flipped)?)
+            } else {
+                None
+            };
+            modes
+                .iter()
+                .map(|m| {
+                    let d = match m {
+                        Averaging::Plain => &disp,
+                        Averaging::Flip => averaged.as_ref().context("no flipped pass")?,
+                    };
+                    Ok(disp_to_depth(d, MIN_DEPTH, MAX_DEPTH)?)
+                })
+                .collect()
         })
     }
 
@@ -126,10 +169,10 @@ impl Model {
         let Some(head) = &self.nets.level else {
             return Ok(None);
         };
-        let levels = self.by_depth_chunks(frames, |x| {
-            Ok(head.forward(&self.nets.depth.deepest_features(x)?))
+        let mut levels = self.by_depth_chunks(frames, |x| {
+            Ok(vec![head.forward(&self.nets.depth.deepest_features(x)?)])
         })?;
-        Ok(Some(levels))
+        Ok(levels.pop())
     }
 
     /// Relative motions `T_{i+1<-i}` (maps points of frame i to frame i+1) of windows of
@@ -140,8 +183,22 @@ impl Model {
         starts: &[usize],
         length: usize,
     ) -> Result<Vec<Vec<Matrix4<f64>>>> {
+        let mut m = self.window_motions_as(frames, starts, length, &[self.averaging()])?;
+        m.pop().context("no motions")
+    }
+
+    /// [`Model::window_motions`] under each of `modes`, in their order, from one pass of the pose
+    /// network over the windows and, when a mode is [`Averaging::Flip`], one over the flipped windows.
+    pub fn window_motions_as(
+        &self,
+        frames: &Tensor,
+        starts: &[usize],
+        length: usize,
+        modes: &[Averaging],
+    ) -> Result<Vec<Vec<Vec<Matrix4<f64>>>>> {
+        let flip = modes.contains(&Averaging::Flip);
         tch::no_grad(|| {
-            let mut out = Vec::with_capacity(starts.len());
+            let mut out = vec![Vec::with_capacity(starts.len()); modes.len()];
             for chunk in starts.chunks(POSE_CHUNK) {
                 let snippets: Vec<Tensor> = chunk
                     .iter()
@@ -157,18 +214,29 @@ impl Model {
                         .to_kind(Kind::Double);
                     Ok(Vec::<f64>::try_from(&poses.contiguous().view([-1]))?)
                 };
-                let mut v = pose_values(&x)?;
-                if self.flip_average {
-                    v = flip::average_with_mirrored(&v, &pose_values(&x.flip([4]))?)?;
-                }
-                for w in 0..chunk.len() {
-                    let mut ms = Vec::with_capacity(length - 1);
-                    for p in 0..length - 1 {
-                        let o = (w * (length - 1) + p) * 6;
-                        let pv = [v[o], v[o + 1], v[o + 2], v[o + 3], v[o + 4], v[o + 5]];
-                        ms.push(wcpu::pose_vec_to_matrix(&pv));
+                let plain = pose_values(&x)?;
+                let averaged = if flip {
+                    Some(flip::average_with_mirrored(
+                        &plain,
+                        &pose_values(&x.flip([4]))?,
+                    )?)
+                } else {
+                    None
+                };
+                for (m, into) in modes.iter().zip(out.iter_mut()) {
+                    let v = match m {
+                        Averaging::Plain => &plain,
+                        Averaging::Flip => averaged.as_ref().context("no flipped pass")?,
+                    };
+                    for w in 0..chunk.len() {
+                        let ms = (0..length - 1)
+                            .map(|p| {
+                                let o = (w * (length - 1) + p) * 6;
+                                wcpu::pose_vec_to_matrix(&std::array::from_fn(|k| v[o + k]))
+                            })
+                            .collect();
+                        into.push(ms);
                     }
-                    out.push(ms);
                 }
             }
             Ok(out)
@@ -265,9 +333,21 @@ fn depth_config(o: &DepthEvalOptions) -> DepthEvalConfig {
 /// Predicts depth for the test frames, writes `out/depth/XX/NNNNNN.png` (KITTI 16-bit) and returns
 /// the seven metrics averaged over all evaluated images.
 pub fn eval_depth(model: &Model, o: &DepthEvalOptions, out: &Path) -> Result<DepthScores> {
+    let mut s = eval_depth_as(model, o, &[(out, model.averaging())])?;
+    s.pop().context("no depth scores")
+}
+
+/// [`eval_depth`] under each `(out, averaging)` of `outs`, in their order: the frames are loaded and
+/// the depth network run once for all of them ([`Model::depths`]).
+pub fn eval_depth_as(
+    model: &Model,
+    o: &DepthEvalOptions,
+    outs: &[(&Path, Averaging)],
+) -> Result<Vec<DepthScores>> {
     let (h, w) = model.size();
     let cfg = depth_config(o);
-    let mut per_image = Vec::new();
+    let modes: Vec<Averaging> = outs.iter().map(|(_, m)| *m).collect();
+    let mut per_image: Vec<Vec<_>> = outs.iter().map(|_| Vec::new()).collect();
     for name in &o.sequences {
         let seq = SequenceFiles::open(&o.data, name, &model.cfg.data.camera)?;
         let gt_dir = seq.depth_dir.clone().with_context(|| {
@@ -277,19 +357,29 @@ pub fn eval_depth(model: &Model, o: &DepthEvalOptions, out: &Path) -> Result<Dep
             )
         })?;
         let (idx, frames) = load_frames(&seq, h, w, o.every)?;
-        let depth = model.depth(&frames)?;
+        let depths = model.depths(&frames, &modes)?;
+        let dirs: Vec<PathBuf> = outs
+            .iter()
+            .map(|(out, _)| out.join("depth").join(name))
+            .collect();
+        for dir in &dirs {
+            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        }
         for (j, &i) in idx.iter().enumerate() {
             let stem = seq.images[i].file_name().context("frame name")?.to_owned();
             let gt_path = gt_dir.join(&stem);
             let gt = read_depth_png(&gt_path)?;
-            let pred = resize_depth(&depth.get(j as i64), gt.width(), gt.height())?;
-            let dir = out.join("depth").join(name);
-            std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-            write_depth_png(&dir.join(&stem), &pred)?;
-            per_image.push(depth_errors(&gt, &pred, &cfg, &gt_path)?);
+            for ((depth, dir), scores) in depths.iter().zip(&dirs).zip(per_image.iter_mut()) {
+                let pred = resize_depth(&depth.get(j as i64), gt.width(), gt.height())?;
+                write_depth_png(&dir.join(&stem), &pred)?;
+                scores.push(depth_errors(&gt, &pred, &cfg, &gt_path)?);
+            }
         }
     }
-    Ok(mean_depth_errors(&per_image)?)
+    per_image
+        .iter()
+        .map(|p| Ok(mean_depth_errors(p)?))
+        .collect()
 }
 
 /// The per-row-mean depth prior: for each image row, the mean ground-truth depth of that row (valid
@@ -501,18 +591,36 @@ pub fn eval_pose_sequence(
     out: &Path,
     refine: &refine::RefineOptions,
 ) -> Result<PoseResult> {
-    let mut scored = eval_pose_sequence_variants(model, data, name, &[(out, refine)])?;
+    let variant = PoseVariant {
+        out,
+        refine,
+        averaging: model.averaging(),
+    };
+    let mut scored = eval_pose_sequence_variants(model, data, name, &[variant])?;
     scored.remove(0)
 }
 
-/// [`eval_pose_sequence`] for several `(out, refine)` variants of one sequence, in their order: the
-/// frames are loaded and the pose network run once for all of them. The outer error is the loading or
-/// the network's; each variant's refinement or scoring can fail on its own.
+/// One way of scoring a sequence's poses in [`eval_pose_sequence_variants`].
+#[derive(Clone, Copy)]
+pub struct PoseVariant<'a> {
+    /// Output folder of the snippets and trajectories.
+    pub out: &'a Path,
+    /// Rotation refinement (0 iterations = the network's own motions).
+    pub refine: &'a refine::RefineOptions,
+    /// The network's own motions or their flip average (the refinement then runs on the depth of
+    /// the same averaging).
+    pub averaging: Averaging,
+}
+
+/// [`eval_pose_sequence`] for several variants of one sequence, in their order: the frames are loaded
+/// and the pose network run once per direction for all of them ([`Model::window_motions_as`]). The
+/// outer error is the loading or the network's; each variant's refinement or scoring can fail on its
+/// own.
 pub fn eval_pose_sequence_variants(
     model: &Model,
     data: &Path,
     name: &str,
-    variants: &[(&Path, &refine::RefineOptions)],
+    variants: &[PoseVariant],
 ) -> Result<Vec<Result<PoseResult>>> {
     let (h, w) = model.size();
     let seq = SequenceFiles::open(data, name, &model.cfg.data.camera)?;
@@ -523,7 +631,16 @@ pub fn eval_pose_sequence_variants(
     }
     let lw = model.cfg.data.snippet_length.clamp(2, SNIPPET_LENGTH);
     let starts: Vec<usize> = (0..=n - lw).collect();
-    let network = model.window_motions(&frames, &starts, lw)?;
+    let modes = [Averaging::Plain, Averaging::Flip];
+    let used: Vec<Averaging> = modes
+        .into_iter()
+        .filter(|m| variants.iter().any(|v| v.averaging == *m))
+        .collect();
+    let network: Vec<(Averaging, Vec<Vec<Matrix4<f64>>>)> = used
+        .iter()
+        .copied()
+        .zip(model.window_motions_as(&frames, &starts, lw, &used)?)
+        .collect();
     let score = |windows: &[Vec<Matrix4<f64>>], out: &Path| -> Result<PoseResult> {
         let pair = |s0: usize, j: usize| -> Matrix4<f64> {
             let ws = window_start(s0, j, lw, n);
@@ -541,12 +658,17 @@ pub fn eval_pose_sequence_variants(
     };
     Ok(variants
         .iter()
-        .map(|(out, o)| {
-            if o.iterations == 0 {
-                return score(&network, out);
+        .map(|v| {
+            let own = network
+                .iter()
+                .find(|(m, _)| *m == v.averaging)
+                .map(|(_, w)| w)
+                .context("no motions of this averaging")?;
+            if v.refine.iterations == 0 {
+                return score(own, v.out);
             }
-            let refined = refined_windows(model, &seq, data, &frames, &network, lw, o)?;
-            score(&refined, out)
+            let refined = refined_windows(model, &seq, data, &frames, own, lw, v)?;
+            score(&refined, v.out)
         })
         .collect())
 }
@@ -561,7 +683,7 @@ fn refined_windows(
     frames: &Tensor,
     windows: &[Vec<Matrix4<f64>>],
     lw: usize,
-    o: &refine::RefineOptions,
+    v: &PoseVariant,
 ) -> Result<Vec<Vec<Matrix4<f64>>>> {
     let (h, w) = model.size();
     let k = sequence_k(
@@ -572,8 +694,9 @@ fn refined_windows(
         h,
         w,
     )?;
+    let mut depth = model.depths(frames, &[v.averaging])?;
     let depth = refine::unit_depths(
-        &model.depth(frames)?,
+        &depth.pop().context("no depth")?,
         model.depth_levels(frames)?.as_ref(),
         &model.cfg.recipe,
         lw,
@@ -585,7 +708,7 @@ fn refined_windows(
             (j, windows[s][j - s])
         })
         .collect();
-    let refined = refine::refine_pairs(frames, &depth, &k, &pairs, o, model.device)
+    let refined = refine::refine_pairs(frames, &depth, &k, &pairs, v.refine, model.device)
         .with_context(|| format!("refining the poses of sequence {}", seq.name))?;
     Ok(windows
         .iter()

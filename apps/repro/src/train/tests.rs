@@ -456,6 +456,26 @@ fn eval_of_a_few_step_checkpoint_writes_well_formed_files_and_metrics() {
     let flipped_pngs =
         crate::eval::seq::list_files(&run.join("eval_flip/depth/01"), "png").unwrap();
     assert_eq!(flipped_pngs.len(), 10);
+    // Both rows come from one pass over the frames and one over the flipped frames, and equal the
+    // scores of separate evaluations of the plain and the flip-averaged model.
+    assert_eq!(abs_rel(&rows[0]), d.errors.abs_rel);
+    assert_eq!(ate(&rows[0]), p.ate.mean);
+    let flip_model = crate::eval::Model {
+        flip_average: true,
+        ..model
+    };
+    let separate = dir.path().join("eval_flip_separate");
+    let d_flip = crate::eval::eval_depth(&flip_model, &opts, &separate).unwrap();
+    let p_flip = crate::eval::eval_pose_sequence(
+        &flip_model,
+        &root,
+        "01",
+        &separate.join("pose"),
+        &crate::eval::refine::RefineOptions::new(0),
+    )
+    .unwrap();
+    assert_eq!(abs_rel(&rows[1]), d_flip.errors.abs_rel);
+    assert_eq!(ate(&rows[1]), p_flip.ate.mean);
     let md = std::fs::read_to_string(report_dir.join("report.md")).unwrap();
     assert!(md.contains("## Flip averaging"), "{md}");
 }
