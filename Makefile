@@ -95,7 +95,7 @@ demo: build
 # (rerun to continue), into $(SYNTH_OUT).
 # - PRESET=cpu64 (the default on CPU): every variant takes its sizes, schedule and recipe from
 #   configs/cpu64.toml and only its [method] and [loss] from configs/<variant>.toml: tiny networks at
-#   64x192 on the whole trajectories (data/full64, 23,201 frames), 2400 steps, about 20-30 min per variant
+#   64x192 on the whole trajectories (data/full64, 23,201 frames), 2400 steps, about 20-40 min per variant
 #   beside a second run (docs/RESULTS.md sections P-T measured this setup).
 # - PRESET=cpu128: configs/synthetic-cpu.toml, 128x416 on the first 300 frames of 00-10 (data/synth), 600 steps.
 # - PAPER=1: the paper-size networks of configs/<variant>.toml at 128x416 on data/synth (20000 steps; meant
