@@ -272,27 +272,39 @@ fn evaluate_run(
     settings: &EvalSettings,
     device: tch::Device,
 ) -> (Evaluated, Option<VariantResult>) {
+    // The plain output first, then the flip average's: (folder, averaging, row name).
+    let mut outs = vec![(
+        rec.run_dir.join("eval"),
+        Averaging::Plain,
+        rec.variant.clone(),
+    )];
+    if settings.flip_average {
+        outs.push((
+            rec.run_dir.join("eval_flip"),
+            Averaging::Flip,
+            flipped_label(&rec.variant),
+        ));
+    }
     let failed = |why: String| {
-        let result = VariantResult {
-            variant: rec.variant.clone(),
+        // A failed run still names its seed (its config is written before training starts).
+        let seed = TrainConfig::of_run(&rec.run_dir).ok().map(|c| c.run.seed);
+        let mut rows = outs.iter().map(|(_, _, row)| VariantResult {
+            variant: row.clone(),
             depth: Outcome::Failed(why.clone()),
-            pose: Outcome::Failed(why),
+            pose: Outcome::Failed(why.clone()),
             trajectory: BTreeMap::new(),
-            // A failed run still names its seed (its config is written before training starts).
-            seed: TrainConfig::of_run(&rec.run_dir).ok().map(|c| c.run.seed),
-        };
-        let flip = settings.flip_average.then(|| VariantResult {
-            variant: flipped_label(&rec.variant),
-            ..result.clone()
+            seed,
         });
         let e = Evaluated {
-            result,
+            result: rows
+                .next()
+                .unwrap_or_else(|| unreachable!("one output at least")),
             poses: BTreeMap::new(),
             refined: BTreeMap::new(),
             cfg: None,
             step: 0,
         };
-        (e, flip)
+        (e, rows.next())
     };
     if let Err(e) = &rec.train {
         return failed(format!("training: {e}"));
@@ -301,12 +313,8 @@ fn evaluate_run(
         Ok(m) => m,
         Err(e) => return failed(format!("loading: {e:#}")),
     };
-    // The plain outputs first, then the flip average's.
-    let mut outs = vec![(rec.run_dir.join("eval"), Averaging::Plain)];
-    if settings.flip_average {
-        outs.push((rec.run_dir.join("eval_flip"), Averaging::Flip));
-    }
-    let out_refs: Vec<(&Path, Averaging)> = outs.iter().map(|(p, m)| (p.as_path(), *m)).collect();
+    let out_refs: Vec<(&Path, Averaging)> =
+        outs.iter().map(|(p, m, _)| (p.as_path(), *m)).collect();
     let depths: Vec<Result<DepthScores, String>> =
         eval::depth_options(&model.cfg, data, "synthetic", 50.0, None, settings.every)
             .and_then(|o| eval::eval_depth_as(&model, &o, &out_refs))
@@ -321,12 +329,12 @@ fn evaluate_run(
         eval::refine::RefineOptions::new(0),
         eval::refine::RefineOptions::new(settings.refine),
     );
-    let pose_outs: Vec<PathBuf> = outs.iter().map(|(p, _)| p.join("pose")).collect();
+    let pose_outs: Vec<PathBuf> = outs.iter().map(|(p, _, _)| p.join("pose")).collect();
     let refined_out = outs[0].0.join("pose_refined");
     let mut variants: Vec<PoseVariant> = pose_outs
         .iter()
         .zip(&outs)
-        .map(|(p, (_, m))| PoseVariant {
+        .map(|(p, (_, m, _))| PoseVariant {
             out: p,
             refine: &own,
             averaging: *m,
@@ -344,28 +352,25 @@ fn evaluate_run(
         errors: pose_errs,
         refined,
     } = score_poses(&model, &data_root, &variants, outs.len());
-    let mut results = outs
+    let rows: Vec<VariantResult> = outs
         .iter()
         .zip(depths)
         .zip(poses.iter().zip(pose_errs))
-        .map(|(((out, _), depth), (poses, pose_err))| {
-            scored_run(&rec.variant, &model.cfg, out, depth, poses, pose_err)
-        });
-    let result = results
-        .next()
-        .unwrap_or_else(|| unreachable!("one output at least"));
-    let flip = results.next().map(|r| VariantResult {
-        variant: flipped_label(&r.variant),
-        ..r
-    });
+        .map(|(((out, _, row), depth), (poses, pose_err))| {
+            scored_run(row, &model.cfg, out, depth, poses, pose_err)
+        })
+        .collect();
+    let mut rows = rows.into_iter();
     let evaluated = Evaluated {
-        result,
+        result: rows
+            .next()
+            .unwrap_or_else(|| unreachable!("one output at least")),
         poses: poses.swap_remove(0),
         refined,
         step: model.step,
         cfg: Some(model.cfg),
     };
-    (evaluated, flip)
+    (evaluated, rows.next())
 }
 
 /// What [`score_poses`] gives back.

@@ -7,9 +7,10 @@
 //!   following its height, facades, trees, poles and parked cars on both sides).
 //! - `grid`: the earlier random drive on a Manhattan street grid ([`path`], [`scene`]).
 //!
-//! Both are ray cast on the CPU ([`render`], quincunx or 2x2 tent antialiasing by `--antialias`, exact z-depth). Each frame gets an
-//! illumination change ([`illum`], `--illumination kitti|hard|none`) and fog from `fogvo-haze` (the
-//! Foggy Cityscapes pipeline at `--beta`). Output, per sequence `XX`:
+//! Both are ray cast on the CPU ([`render`], quincunx or 2x2 tent antialiasing by `--antialias`,
+//! exact z-depth). Each frame gets an illumination change ([`illum`], `--illumination
+//! kitti|hard|none`) and fog from `fogvo-haze` (the Foggy Cityscapes pipeline at `--beta`). Output,
+//! per sequence `XX`:
 //!
 //! ```text
 //! OUT/synth_settings.json                   the settings, written before any other file (resume check)

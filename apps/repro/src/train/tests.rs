@@ -420,28 +420,32 @@ fn eval_of_a_few_step_checkpoint_writes_well_formed_files_and_metrics() {
     assert_eq!(cv.ate.count, 6);
 
     // `repro report --flip-average`: each run gets a second, flip-averaged row from RUN/eval_flip.
+    // The measured rows of `repro report --flip-average --run RUN --out OUT`.
+    let report_rows = |run: &Path, out: &Path| -> Vec<serde_json::Value> {
+        crate::ablation::report_cmd(&crate::ablation::ReportArgs {
+            runs: vec![run.to_path_buf()],
+            data: Some(root.clone()),
+            out: out.to_path_buf(),
+            baselines: false,
+            every: 1,
+            refine_pose: 0,
+            flip_average: true,
+            device: "cpu".into(),
+        })
+        .unwrap();
+        let js: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("tables.json")).unwrap())
+                .unwrap();
+        js["table1_table3_measured"].as_array().unwrap().clone()
+    };
     let report_dir = dir.path().join("report");
-    crate::ablation::report_cmd(&crate::ablation::ReportArgs {
-        runs: vec![run.clone()],
-        data: Some(root.clone()),
-        out: report_dir.clone(),
-        baselines: false,
-        every: 1,
-        refine_pose: 0,
-        flip_average: true,
-        device: "cpu".into(),
-    })
-    .unwrap();
-    let js: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(report_dir.join("tables.json")).unwrap())
-            .unwrap();
-    let rows = js["table1_table3_measured"].as_array().unwrap();
+    let rows = report_rows(&run, &report_dir);
     assert_eq!(rows.len(), 2, "{rows:?}");
-    let name = &model.cfg.run.name;
+    let (name, seed) = (model.cfg.run.name.clone(), model.cfg.run.seed);
     assert_eq!(rows[0]["variant"], name.as_str());
     let flip_row = format!(
         "{}{}",
-        crate::report::label(name),
+        crate::report::label(&name),
         crate::report::FLIP_SUFFIX
     );
     assert_eq!(rows[1]["variant"], flip_row.as_str());
@@ -478,6 +482,21 @@ fn eval_of_a_few_step_checkpoint_writes_well_formed_files_and_metrics() {
     assert_eq!(ate(&rows[1]), p_flip.ate.mean);
     let md = std::fs::read_to_string(report_dir.join("report.md")).unwrap();
     assert!(md.contains("## Flip averaging"), "{md}");
+
+    // A run that cannot be loaded (a config, no checkpoint) gets both rows, failed, named and seeded.
+    let empty = dir.path().join("no_checkpoint");
+    std::fs::create_dir_all(&empty).unwrap();
+    std::fs::copy(run.join("config.toml"), empty.join("config.toml")).unwrap();
+    let rows = report_rows(&empty, &dir.path().join("report_failed"));
+    assert_eq!(rows.len(), 2, "{rows:?}");
+    assert_eq!(rows[0]["variant"], name.as_str());
+    assert_eq!(rows[1]["variant"], flip_row.as_str());
+    for r in &rows {
+        assert_eq!(r["seed"], seed);
+        let why = r["depth"]["failed"].as_str().unwrap();
+        assert!(why.starts_with("loading:"), "{why}");
+        assert_eq!(r["pose"]["failed"].as_str(), Some(why));
+    }
 }
 
 /// Sets one option of a config.
