@@ -270,7 +270,7 @@ pub struct MethodConfig {
     pub pose_lstm: bool,
 }
 
-fn default_true() -> bool {
+pub(super) fn default_true() -> bool {
     true
 }
 

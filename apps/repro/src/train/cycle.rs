@@ -677,8 +677,13 @@ fn judge(
     };
     let vgg_ext = nets.vgg.as_ref().map(|(_, v)| VggExtractor(v));
     for (i, (real, fake, valid)) in halves.iter().enumerate() {
-        // The forward half's GAN term needs `forward_gan`; the backward half always has one.
-        if cfg.method.forward_gan || i > 0 {
+        // The forward half's GAN term needs `forward_gan`, the backward half's `backward_gan`.
+        let judged = if i == 0 {
+            cfg.method.forward_gan
+        } else {
+            cfg.experimental.backward_gan
+        };
+        if judged {
             let (_, disc) = nets
                 .disc
                 .as_ref()

@@ -296,6 +296,12 @@ pub struct ExperimentalConfig {
     /// capacity; docs/METHOD.md item 22.
     #[serde(default)]
     pub pose_width: i64,
+    /// Whether the backward half's `Î_cur` is judged: its LSGAN generator term (Eq. 8) and a
+    /// (real, fake) pair of the discriminator's loss (Eq. 9). `true` in every config (the paper's two
+    /// halves); `false` keeps the forward half's GAN alone, to separate what the discriminator learns
+    /// from the backward images from what L_cyc does to the pose net (docs/METHOD.md item 25).
+    #[serde(default = "super::config::default_true")]
+    pub backward_gan: bool,
 }
 
 impl ExperimentalConfig {
@@ -323,6 +329,7 @@ impl Default for ExperimentalConfig {
             backward_pose_grad: 1.0,
             pose_depth_features: false,
             pose_width: 0,
+            backward_gan: true,
         }
     }
 }
