@@ -186,6 +186,31 @@ fn one_step_of_every_variant_updates_every_network_and_both_optimisers() {
     }
 }
 
+/// `[experimental] backward_gan`: with `false` the discriminator judges the forward half's
+/// synthesised image alone (one generator term, one real/fake pair), while the backward half still
+/// runs; with `forward_gan` also off it is never called and no `d_loss` is logged.
+#[test]
+fn backward_gan_off_judges_the_forward_half_alone() {
+    let _guard = rng_lock();
+    let dir = tempfile::tempdir().unwrap();
+    let root = world(dir.path());
+    let judged = |forward_gan: bool, backward_gan: bool| {
+        let mut cfg = tiny("cycle");
+        cfg.method.forward_gan = forward_gan;
+        cfg.experimental.backward_gan = backward_gan;
+        let mut t = Trainer::new(&cfg, Device::Cpu, None).unwrap();
+        let (losses, _) = t.train_step(&world_batch(&root, &cfg, 0)).unwrap();
+        assert_eq!(t.calls.backward_pose, 1, "the backward half runs");
+        let d = losses.values.get("d_loss").copied();
+        (t.calls.discriminator, d.map(f64::is_finite))
+    };
+    // Per judged half: one generator call, then a real and a fake call in the discriminator's step.
+    assert_eq!(judged(true, true), (6, Some(true)));
+    assert_eq!(judged(true, false), (3, Some(true)));
+    assert_eq!(judged(false, true), (3, Some(true)));
+    assert_eq!(judged(false, false), (0, None));
+}
+
 #[test]
 fn backward_half_waits_for_its_start_step() {
     let _guard = rng_lock();
