@@ -873,7 +873,7 @@ mod tests {
     }
 
     /// `configs/cpu64.toml` is the demo's config with the keys its header lists changed, and nothing
-    /// else (the setup docs/RESULTS.md sections P-T measured); with `--base-recipe` each paper
+    /// else (the setup docs/RESULTS.md sections P-U measured); with `--base-recipe` each paper
     /// variant gets its recipe.
     #[test]
     fn cpu64_preset_is_the_demo_with_its_listed_changes() {
@@ -889,6 +889,7 @@ mod tests {
         want.optim.pose_lr_decay_at = vec![0.25];
         want.experimental.cycle_gradient = super::super::recipe::CycleGradient::Backward;
         want.experimental.backward_pose_grad = 0.0;
+        want.experimental.backward_gan = false;
         assert_eq!(cpu64, want);
         for n in ["baseline", "cycle", "robust", "multitask", "complete"] {
             let v = load(n);
