@@ -477,6 +477,22 @@ impl TrainConfig {
         Self::from_toml_str(&text).with_context(|| format!("in config {}", path.display()))
     }
 
+    /// Whether the discriminator judges a half's synthesised image (its LSGAN terms, Eq. 8 and 9):
+    /// the forward half with `[method] forward_gan`, the backward half when it runs and
+    /// `[experimental] backward_gan` is on.
+    pub fn gan_judges(&self, backward: bool) -> bool {
+        if backward {
+            self.method.backward_half && self.experimental.backward_gan
+        } else {
+            self.method.forward_gan
+        }
+    }
+
+    /// Whether the variant needs a discriminator: some half is judged ([`Self::gan_judges`]).
+    pub fn has_discriminator(&self) -> bool {
+        self.gan_judges(false) || self.gan_judges(true)
+    }
+
     /// The Eq. 13 weights of `[loss]`, as fogvo-losses' [`fogvo_losses::LossWeights`] (same names).
     pub fn weights(&self) -> fogvo_losses::LossWeights {
         let l = &self.loss;

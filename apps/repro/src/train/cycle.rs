@@ -677,13 +677,7 @@ fn judge(
     };
     let vgg_ext = nets.vgg.as_ref().map(|(_, v)| VggExtractor(v));
     for (i, (real, fake, valid)) in halves.iter().enumerate() {
-        // The forward half's GAN term needs `forward_gan`, the backward half's `backward_gan`.
-        let judged = if i == 0 {
-            cfg.method.forward_gan
-        } else {
-            cfg.experimental.backward_gan
-        };
-        if judged {
+        if cfg.gan_judges(i > 0) {
             let (_, disc) = nets
                 .disc
                 .as_ref()

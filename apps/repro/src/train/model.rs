@@ -429,7 +429,8 @@ impl Networks {
             .multitask_depth
             .then(|| build_clear(cfg, device, seed, weights, &mut init))
             .transpose()?;
-        let disc = (cfg.method.forward_gan || cfg.method.backward_half)
+        let disc = cfg
+            .has_discriminator()
             .then(|| build_discriminator(cfg, device, seed, &mut init))
             .transpose()?;
         let vgg = (cfg.method.robust_losses && cfg.loss.perceptual > 0.0)

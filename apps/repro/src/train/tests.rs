@@ -188,7 +188,7 @@ fn one_step_of_every_variant_updates_every_network_and_both_optimisers() {
 
 /// `[experimental] backward_gan`: with `false` the discriminator judges the forward half's
 /// synthesised image alone (one generator term, one real/fake pair), while the backward half still
-/// runs; with `forward_gan` also off it is never called and no `d_loss` is logged.
+/// runs; with `forward_gan` also off none is built and no `d_loss` is logged.
 #[test]
 fn backward_gan_off_judges_the_forward_half_alone() {
     let _guard = rng_lock();
@@ -202,6 +202,7 @@ fn backward_gan_off_judges_the_forward_half_alone() {
         let (losses, _) = t.train_step(&world_batch(&root, &cfg, 0)).unwrap();
         assert_eq!(t.calls.backward_pose, 1, "the backward half runs");
         let d = losses.values.get("d_loss").copied();
+        assert_eq!(t.nets.disc.is_some(), forward_gan || backward_gan);
         (t.calls.discriminator, d.map(f64::is_finite))
     };
     // Per judged half: one generator call, then a real and a fake call in the discriminator's step.
